@@ -15,6 +15,7 @@ the run is cut into chunks.
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 from dataclasses import dataclass, field, replace
@@ -23,6 +24,8 @@ import numpy as np
 from kobot.controller.behaviours.dispatch import algo_code, behaviour_step, uses_q_table
 from kobot.controller.behaviours.layout import (
     ALGO_NAMES,
+    STATE_LM_CHANGES,
+    STATE_N_UPDATES,
     ALGO_SHARES,
     CMD_OMEGA_RAD_S,
     CMD_PARTNER_ID,
@@ -129,6 +132,23 @@ class SimSetup:
 
 
 @dataclass
+class RunState:
+    """Everything a finished run needs to go on: the loop's arrays as the last step left them,
+    the behaviour and world-noise generators (their states carried with them) and the number of
+    steps done. Picklable, so a pool or dask worker can continue a run another process made."""
+
+    world: np.ndarray
+    sense: np.ndarray
+    obs: np.ndarray
+    state: np.ndarray
+    q: np.ndarray
+    cmd: np.ndarray
+    behaviour_generators: list   # one np.random.Generator per trial
+    noise_generators: list
+    steps_done: int
+
+
+@dataclass
 class SimResult:
     """What a batch of trials produced."""
 
@@ -143,6 +163,18 @@ class SimResult:
     wall_s: float
     final_world: np.ndarray      # (n_trials, W_SIZE, n_robots), the world after the last step
     trace: np.ndarray | None = None  # (n_trials, frames, 3, n_robots) when traced
+    #: what simulate(..., resume=this result) continues from
+    run_state: RunState | None = None
+
+    @property
+    def q_updates(self) -> np.ndarray:
+        """(n_trials, n_robots): Q-table updates each robot made (0 for BEECLUST)."""
+        return self.run_state.state[:, :, STATE_N_UPDATES].astype(np.int64)
+
+    @property
+    def actions_started(self) -> np.ndarray:
+        """(n_trials, n_robots): actions each robot started at a landmark (0 for BEECLUST)."""
+        return self.run_state.state[:, :, STATE_LM_CHANGES].astype(np.int64)
 
     @property
     def robot_steps_per_s(self) -> float:
@@ -262,13 +294,18 @@ def trial_generators(seed: int, trial: int) -> tuple[np.random.Generator, ...]:
 
 
 def simulate(setup: SimSetup, trials, seed: int, *, engine: str = "numba",
-             progress=None, trace_every_steps: int | None = None) -> SimResult:
+             progress=None, trace_every_steps: int | None = None,
+             resume: SimResult | None = None) -> SimResult:
     """Run the given trials (an int n means trials 0..n-1) of one setting.
 
     progress: optional callable(done_steps, total_steps), called between chunks (for a bar).
     trace_every_steps: record every robot's pose every this many steps (``SimResult.trace``,
     shaped (n_trials, frames, 3, n_robots): x, y, theta). Results do not depend on it: the run
     is only cut into shorter chunks.
+    resume: a finished result of the same setting, seed and trials at a shorter (or equal)
+    duration: the run goes on from where it stopped to ``setup.duration_s``, and gives what a
+    run of ``setup.duration_s`` from scratch gives, bit for bit. ``resume`` is not changed.
+    With a trace, only the continuation is traced.
     """
     if engine not in ("numba", "python"):
         raise ValueError(f"unknown engine {engine!r}: use 'numba' (compiled) or 'python' (interpreted)")
@@ -285,46 +322,72 @@ def simulate(setup: SimSetup, trials, seed: int, *, engine: str = "numba",
     code = algo_code(setup.algo)
     wparams = wcfg.pack()
     bparams = bp.to_array()
+    noisy = wcfg.has_noise
+    nas = np.full((n_trials, setup.n_samples), np.nan)
+    sample_at = np.full(setup.n_steps, -1, dtype=np.int64)
+    sample_at[setup.sample_steps()] = np.arange(setup.n_samples)
+    sense_fn = W.compiled().sense_world if engine == "numba" else W.sense_world
 
-    gens = [trial_generators(seed, int(k)) for k in trial_ids]
-    world = W.new_world(n_trials, n)
-    one = W.new_world(1, n)
-    for t, (g_place, _, _) in enumerate(gens):
-        W.place_robots(one, wcfg, int(g_place.integers(0, 2**63 - 1)),
-                       clearance_m=setup.start_clearance_m)
-        world[t] = one[0]
-    sense = W.new_sense(n_trials, n)
-    obs = np.zeros((n_trials, n, OBS_SIZE))
-    state = np.empty((n_trials, n, new_state().size))
-    state[:] = new_state()
-    if uses_q_table(code):
-        q = np.full((n_trials, n, bp.n_states, bp.n_actions), np.nan)
+    if resume is not None:
+        _check_resumable(resume, setup, trial_ids, seed)
+        rs = resume.run_state
+        world, sense, obs = rs.world.copy(), rs.sense.copy(), rs.obs.copy()
+        state, q, cmd = rs.state.copy(), rs.q.copy(), rs.cmd.copy()
+        beh_gens = [copy.deepcopy(g) for g in rs.behaviour_generators]
+        noise_gens = [copy.deepcopy(g) for g in rs.noise_generators]
+        done = int(rs.steps_done)
+        merges = resume.merges.copy()
+        sent_back = resume.sent_back.copy()
+        kept = resume.nas.shape[1]
+        nas[:, :kept] = resume.nas
+        # a sample the shorter run stopped just before (its time fell inside the last step)
+        # is taken now, from the world that step left
+        late = np.flatnonzero(sample_at[:done] >= kept)
+        if late.size:
+            snap = np.empty(n_trials)
+            nas_fn = W.compiled().nas_world if engine == "numba" else W.nas_world
+            nas_fn(wparams, world, snap)
+            for s_idx in late:
+                nas[:, sample_at[s_idx]] = snap
+        wall_before = resume.wall_s
     else:
-        q = np.zeros((n_trials, n, 1, 1))
-    cmd = np.zeros((n_trials, n, CMD_SIZE))
+        gens = [trial_generators(seed, int(k)) for k in trial_ids]
+        beh_gens = [g[1] for g in gens]
+        noise_gens = [g[2] for g in gens]
+        world = W.new_world(n_trials, n)
+        one = W.new_world(1, n)
+        for t, (g_place, _, _) in enumerate(gens):
+            W.place_robots(one, wcfg, int(g_place.integers(0, 2**63 - 1)),
+                           clearance_m=setup.start_clearance_m)
+            world[t] = one[0]
+        sense = W.new_sense(n_trials, n)
+        obs = np.zeros((n_trials, n, OBS_SIZE))
+        state = np.empty((n_trials, n, new_state().size))
+        state[:] = new_state()
+        if uses_q_table(code):
+            q = np.full((n_trials, n, bp.n_states, bp.n_actions), np.nan)
+        else:
+            q = np.zeros((n_trials, n, 1, 1))
+        cmd = np.zeros((n_trials, n, CMD_SIZE))
+        merges = np.zeros(n_trials, dtype=np.int64)
+        sent_back = np.zeros(n_trials, dtype=np.int64)
+        # the readings before the first step, with their own noise draw
+        first_noise = W.quiet_noise(n_trials, n)
+        if noisy:
+            for t, g_noise in enumerate(noise_gens):
+                first_noise[t] = g_noise.random((n, W.NZ_SIZE))
+        sense_fn(wparams, world, first_noise, sense)
+        done = 0
+        wall_before = 0.0
     v_left = np.zeros((n_trials, n))
     v_right = np.zeros((n_trials, n))
-    nas = np.full((n_trials, setup.n_samples), np.nan)
-    merges = np.zeros(n_trials, dtype=np.int64)
-    sent_back = np.zeros(n_trials, dtype=np.int64)
 
-    noisy = wcfg.has_noise
     per_step = RAND_PER_STEP + (W.NZ_SIZE if noisy else 0)
     chunk = max(1, min(_MAX_CHUNK_STEPS, _CHUNK_FLOATS // (n_trials * n * per_step)))
     quiet = W.quiet_noise(n_trials, n)[:, None]
-    sample_at = np.full(setup.n_steps, -1, dtype=np.int64)
-    sample_at[setup.sample_steps()] = np.arange(setup.n_samples)
     step_fn = compiled_run_steps() if engine == "numba" else run_steps
-    sense_fn = W.compiled().sense_world if engine == "numba" else W.sense_world
-    # the readings before the first step, with their own noise draw
-    first_noise = W.quiet_noise(n_trials, n)
-    if noisy:
-        for t, (_, _, g_noise) in enumerate(gens):
-            first_noise[t] = g_noise.random((n, W.NZ_SIZE))
-    sense_fn(wparams, world, first_noise, sense)
 
     total = setup.n_steps
-    done = 0
     frames = []
     if trace_every_steps is not None:
         if trace_every_steps < 1:
@@ -339,10 +402,10 @@ def simulate(setup: SimSetup, trials, seed: int, *, engine: str = "numba",
             rand_buf = np.empty((n_trials, k, n, RAND_PER_STEP))
             noise_buf = np.empty((n_trials, k, n, W.NZ_SIZE)) if noisy else quiet
         # the same draws, in the same order, as g.random((k, n, ...)), written in place
-        for t, (_, g_beh, g_noise) in enumerate(gens):
-            g_beh.random(out=rand_buf[t])
+        for t in range(n_trials):
+            beh_gens[t].random(out=rand_buf[t])
             if noisy:
-                g_noise.random(out=noise_buf[t])
+                noise_gens[t].random(out=noise_buf[t])
         rand = rand_buf
         noise = noise_buf
         step_fn(code, wparams, bparams, world, sense, obs, state, q, cmd, v_left, v_right,
@@ -353,13 +416,86 @@ def simulate(setup: SimSetup, trials, seed: int, *, engine: str = "numba",
             frames.append(world[:, W.W_X:W.W_THETA + 1].copy())
         if progress is not None:
             progress(done, total)
-    wall = time.perf_counter() - t0
+    wall = time.perf_counter() - t0 + wall_before
     return SimResult(
         setup=setup, trials=trial_ids, seed=seed,
         sample_times_s=setup.nas_period_s * np.arange(1, setup.n_samples + 1),
         nas=nas, merges=merges, sent_back=sent_back, robot_steps=n_trials * n * total,
         wall_s=wall, final_world=world,
-        trace=np.stack(frames, axis=1) if frames else None)
+        trace=np.stack(frames, axis=1) if frames else None,
+        run_state=RunState(world=world, sense=sense, obs=obs, state=state, q=q, cmd=cmd,
+                           behaviour_generators=beh_gens, noise_generators=noise_gens,
+                           steps_done=done))
+
+
+def _check_resumable(previous: SimResult, setup: SimSetup, trial_ids: np.ndarray, seed: int) -> None:
+    """A run continues only into the same setting, seed and trials, at least as long."""
+    if previous.run_state is None:
+        raise ValueError("resume: that result carries no run state to continue from")
+    if previous.seed != seed or not np.array_equal(previous.trials, trial_ids):
+        raise ValueError(f"resume: the result is of seed {previous.seed}, trials "
+                         f"{previous.trials.tolist()}; asked for seed {seed}, trials {trial_ids.tolist()}")
+    if previous.setup.with_(duration_s=setup.duration_s) != setup:
+        raise ValueError("resume: the result is of another setting (only duration_s may change)")
+    if setup.n_steps < previous.run_state.steps_done:
+        raise ValueError(f"resume: the result has run {previous.run_state.steps_done} steps, "
+                         f"more than the {setup.n_steps} of duration_s = {setup.duration_s:g} s")
+
+
+def select_trials(result: SimResult, positions) -> SimResult:
+    """The part of a result (with its run state) that holds the trials at ``positions`` (indices
+    into ``result.trials``): what one worker continues. Its wall time is 0 (not yet spent)."""
+    pos = np.asarray(positions, dtype=np.int64)
+    rs = result.run_state
+    state = None if rs is None else RunState(
+        world=rs.world[pos].copy(), sense=rs.sense[pos].copy(), obs=rs.obs[pos].copy(),
+        state=rs.state[pos].copy(), q=rs.q[pos].copy(), cmd=rs.cmd[pos].copy(),
+        behaviour_generators=[copy.deepcopy(rs.behaviour_generators[k]) for k in pos],
+        noise_generators=[copy.deepcopy(rs.noise_generators[k]) for k in pos],
+        steps_done=rs.steps_done)
+    n = result.setup.n_robots
+    return SimResult(
+        setup=result.setup, trials=result.trials[pos].copy(), seed=result.seed,
+        sample_times_s=result.sample_times_s, nas=result.nas[pos].copy(),
+        merges=result.merges[pos].copy(), sent_back=result.sent_back[pos].copy(),
+        robot_steps=int(pos.size) * n * (0 if rs is None else rs.steps_done), wall_s=0.0,
+        final_world=result.final_world[pos].copy(), trace=None, run_state=state)
+
+
+def join_trials(parts: list[SimResult]) -> SimResult:
+    """One result from parts of the same setting and seed (e.g. one per worker), in trial order;
+    its wall time is the parts' sum."""
+    if not parts:
+        raise ValueError("join_trials needs at least one part")
+    first = parts[0]
+    for p in parts[1:]:
+        if p.setup != first.setup or p.seed != first.seed:
+            raise ValueError("join_trials: the parts are of different settings or seeds")
+    trials = np.concatenate([p.trials for p in parts])
+    order = np.argsort(trials, kind="stable")
+
+    def cat(get):
+        return np.concatenate([get(p) for p in parts])[order]
+
+    state = None
+    if all(p.run_state is not None for p in parts):
+        steps = {p.run_state.steps_done for p in parts}
+        if len(steps) != 1:
+            raise ValueError("join_trials: the parts have run different numbers of steps")
+        beh = [g for p in parts for g in p.run_state.behaviour_generators]
+        noi = [g for p in parts for g in p.run_state.noise_generators]
+        state = RunState(
+            world=cat(lambda p: p.run_state.world), sense=cat(lambda p: p.run_state.sense),
+            obs=cat(lambda p: p.run_state.obs), state=cat(lambda p: p.run_state.state),
+            q=cat(lambda p: p.run_state.q), cmd=cat(lambda p: p.run_state.cmd),
+            behaviour_generators=[beh[k] for k in order], noise_generators=[noi[k] for k in order],
+            steps_done=steps.pop())
+    return SimResult(
+        setup=first.setup, trials=trials[order], seed=first.seed,
+        sample_times_s=first.sample_times_s, nas=cat(lambda p: p.nas),
+        merges=cat(lambda p: p.merges), sent_back=cat(lambda p: p.sent_back),
+        robot_steps=int(sum(p.robot_steps for p in parts)), wall_s=float(sum(p.wall_s for p in parts)),
+        final_world=cat(lambda p: p.final_world), trace=None, run_state=state)
 
 
 def warm_up(setup: SimSetup | None = None) -> float:
@@ -373,9 +509,12 @@ def warm_up(setup: SimSetup | None = None) -> float:
 
 __all__ = [
     "ALGO_NAMES",
+    "RunState",
     "SimResult",
     "SimSetup",
     "fill_observation",
+    "join_trials",
+    "select_trials",
     "run_steps",
     "share_q_tables",
     "simulate",

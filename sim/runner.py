@@ -3,7 +3,9 @@
 A trial's result depends only on (setting, seed, trial index) (see sim/engine.py), so splitting
 trials over processes or machines never changes the numbers: the same seeds give the same NAS
 series whether the trials ran in one process, in ``--workers N`` processes or on a
-dask.distributed cluster.
+dask.distributed cluster. A finished batch goes on to a longer duration with
+:func:`continue_settings` (its trials continued where they stopped, in any split over
+processes), giving what a run of that duration from scratch gives.
 """
 
 from __future__ import annotations
@@ -13,11 +15,11 @@ import queue as queue_mod
 import threading
 import time
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from kobot.sim.engine import SimSetup, simulate
+from kobot.sim.engine import SimResult, SimSetup, join_trials, select_trials, simulate
 from kobot.sim.progress import ProgressBar
 
 
@@ -34,6 +36,18 @@ class Batch:
     robot_steps: int
     compute_s: float         # summed over the processes that ran it
     final_world: np.ndarray
+    #: every trial's result with its run state, in trial order (what continue_settings goes on from)
+    result: SimResult | None = None
+
+    @property
+    def q_updates(self) -> np.ndarray:
+        """(n_trials, n_robots): each robot's Q-table updates at the end of the run."""
+        return self.result.q_updates
+
+    @property
+    def actions_started(self) -> np.ndarray:
+        """(n_trials, n_robots): each robot's actions started at a landmark."""
+        return self.result.actions_started
 
 
 @dataclass(frozen=True)
@@ -43,6 +57,8 @@ class Task:
     trials: tuple[int, ...]
     seed: int
     engine: str
+    #: the trials' shorter run to continue (None: from the start)
+    resume: SimResult | None = None
 
 
 def _run_task(task: Task, progress_queue=None):
@@ -54,7 +70,8 @@ def _run_task(task: Task, progress_queue=None):
             progress_queue.put((task.key, task.trials, done * len(task.trials) * task.setup.n_robots))
             last[0] = now
 
-    res = simulate(task.setup, list(task.trials), task.seed, engine=task.engine, progress=report)
+    res = simulate(task.setup, list(task.trials), task.seed, engine=task.engine, progress=report,
+                   resume=task.resume)
     return task.key, res
 
 
@@ -68,10 +85,61 @@ def run_settings(setups: list[SimSetup], n_trials: int, seed: int, *, engine: st
     parallel = workers > 1 or bool(dask_scheduler)
     parts = [(t,) for t in trials] if parallel else [trials]
     tasks = [Task(key, setup, part, seed, engine) for key, setup in enumerate(setups) for part in parts]
+    results = _run_tasks(tasks, len(setups), workers, dask_scheduler, progress, label, done_steps=0)
+    return [_merge(setups[k], seed, results[k]) for k in range(len(setups))]
+
+
+def continue_settings(batches: list[Batch], durations_s: list[float], *, engine: str = "numba",
+                      workers: int = 1, dask_scheduler: str | None = None, progress: bool = True,
+                      label: str = "sim") -> list[Batch]:
+    """Continue every batch to its new duration (>= the one it ran); returns one Batch each,
+    the same as a run of that duration from scratch. A batch already that long is returned as is."""
+    if len(durations_s) != len(batches):
+        raise ValueError("continue_settings: one duration per batch")
+    parallel = workers > 1 or bool(dask_scheduler)
+    tasks = []
+    setups = []
+    keep: dict[int, Batch] = {}
+    done_steps = 0
+    for key, (b, d) in enumerate(zip(batches, durations_s)):
+        setup = b.setup.with_(duration_s=float(d))
+        setups.append(setup)
+        if b.result is None or b.result.run_state is None:
+            raise ValueError(f"continue_settings: the batch of {b.setup.algo} carries no run state")
+        if setup.n_steps == b.result.run_state.steps_done and setup.n_samples == b.nas.shape[1]:
+            keep[key] = b
+            continue
+        groups = [[i] for i in range(b.trials.size)] if parallel else [list(range(b.trials.size))]
+        for g in groups:
+            part = select_trials(b.result, g)
+            tasks.append(Task(key, setup, tuple(int(t) for t in part.trials), b.seed, engine, part))
+            done_steps += len(g) * setup.n_robots * part.run_state.steps_done
+    results = _run_tasks(tasks, len(batches), workers, dask_scheduler, progress, label,
+                         done_steps=done_steps)
+    out = []
+    for k, b in enumerate(batches):
+        if k in keep:
+            out.append(b)
+            continue
+        merged = _merge(setups[k], b.seed, results[k])
+        merged.compute_s += b.compute_s
+        merged.result = replace(merged.result, wall_s=merged.compute_s)
+        out.append(merged)
+    return out
+
+
+def _run_tasks(tasks: list[Task], n_keys: int, workers: int, dask_scheduler: str | None,
+               progress: bool, label: str, done_steps: int) -> dict[int, list]:
+    """Run the tasks here, in a pool or on dask; their results grouped by key. The bar counts
+    robot-steps of the whole runs, done_steps of them already made (continued runs)."""
     total = sum(len(t.trials) * t.setup.n_robots * t.setup.n_steps for t in tasks)
-    bar = ProgressBar(total, label, enabled=progress)
-    results: dict[int, list] = {k: [] for k in range(len(setups))}
-    if dask_scheduler:
+    bar = ProgressBar(max(total, 1), label, enabled=progress)
+    results: dict[int, list] = {k: [] for k in range(n_keys)}
+    if done_steps:
+        bar.update(done_steps)
+    if not tasks:
+        pass
+    elif dask_scheduler:
         _run_dask(tasks, dask_scheduler, results, bar)
     elif workers <= 1:
         done_before = 0
@@ -81,14 +149,15 @@ def run_settings(setups: list[SimSetup], n_trials: int, seed: int, *, engine: st
             def cb(done, total_steps, base=done_before, steps_per=steps_per):
                 bar.update(base + done * steps_per)
 
-            res = simulate(task.setup, list(task.trials), task.seed, engine=task.engine, progress=cb)
+            res = simulate(task.setup, list(task.trials), task.seed, engine=task.engine, progress=cb,
+                           resume=task.resume)
             results[task.key].append(res)
             done_before += steps_per * task.setup.n_steps
     else:
         _run_pool(tasks, workers, results, bar)
-    bar.update(total)
+    bar.update(max(total, 1))
     bar.close()
-    return [_merge(setups[k], seed, results[k]) for k in range(len(setups))]
+    return results
 
 
 def _run_pool(tasks: list[Task], workers: int, results: dict, bar: ProgressBar) -> None:
@@ -143,11 +212,6 @@ def _run_dask(tasks: list[Task], address: str, results: dict, bar: ProgressBar) 
 
 
 def _merge(setup: SimSetup, seed: int, parts: list) -> Batch:
-    parts = sorted(parts, key=lambda r: int(r.trials[0]))
-    trials = np.concatenate([p.trials for p in parts])
-    order = np.argsort(trials, kind="stable")
-    nas = np.concatenate([p.nas for p in parts])[order]
-    merges = np.concatenate([p.merges for p in parts])[order]
-    world = np.concatenate([p.final_world for p in parts])[order]
-    return Batch(setup, seed, trials[order], parts[0].sample_times_s, nas, merges,
-                 sum(p.robot_steps for p in parts), sum(p.wall_s for p in parts), world)
+    joined = join_trials(parts)
+    return Batch(setup, seed, joined.trials, parts[0].sample_times_s, joined.nas, joined.merges,
+                 joined.robot_steps, joined.wall_s, joined.final_world, joined)
