@@ -106,6 +106,10 @@ def register(subparsers) -> None:
                    help="override the file's trial count")
     e.add_argument("--duration", type=argtypes.number(float, what="a duration", unit="s", above=0),
                    default=None, metavar="S", help="override the file's run length, s")
+    e.add_argument("--max-duration", type=argtypes.number(float, what="a duration", unit="s", above=0),
+                   default=None, metavar="S",
+                   help="continue settings that are not settled up to this run length, s "
+                        "(default: the file's max_duration_s; with --duration: no extension)")
     e.add_argument("--no-progress", action="store_true")
     e.set_defaults(func=run_experiment)
 
@@ -336,13 +340,17 @@ def run_experiment(args) -> int:
         duration_s = exp.duration_s if args.duration is None else args.duration
         option = "--duration" if args.duration is not None else f"duration_s in {args.file}"
         argtypes.check_duration_covers_sample(duration_s, exp.nas_period_s, option=option)
+        if args.max_duration is not None and args.max_duration < duration_s:
+            raise ValueError(f"--max-duration {args.max_duration:g} is shorter than the run length "
+                             f"({duration_s:g} s): give at least {duration_s:g}")
         for setting in exp.settings:
             argtypes.check_cue_fits(setting.arena, setting.cue_radius_m,
                                     option=f"setting {setting.name!r} in {args.file}: "
                                            f"cue_radius_m =")
         run_file(args.file, args.out, workers=args.workers, dask_scheduler=args.dask_scheduler,
                  engine=args.engine, trials=args.trials, duration_s=args.duration,
-                 progress=not args.no_progress, profile=args.profile, series=args.series)
+                 progress=not args.no_progress, profile=args.profile, series=args.series,
+                 max_duration_s=args.max_duration)
     except ValueError as exc:  # the file or an override is wrong
         print(f"kobot experiment: {exc}", file=sys.stderr)
         return argtypes.EXIT_USAGE

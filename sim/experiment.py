@@ -18,6 +18,7 @@ Every sentence of the report whose claim depends on the numbers is computed from
 from __future__ import annotations
 
 import csv
+import hashlib
 import json
 import math
 import platform
@@ -37,16 +38,21 @@ else:  # pragma: no cover
 from kobot.controller.behaviours.algorithms import names as algo_names
 from kobot.controller.behaviours.algorithms import thesis_order
 from kobot.sim.experiment_config import check_experiment
-from kobot.sim.metrics import moving_average, nas_final, steady_state_index
-from kobot.sim.stats import bootstrap_diff_ci, mann_whitney_p, trend
+from kobot.sim.metrics import moving_average, nas_final, quarter_means, steady_state_index
+from kobot.sim.stats import bootstrap_diff_ci, bootstrap_mean_ci, mann_whitney_p, trend
 
 EXPERIMENT_KEYS = {"name", "title", "trials", "duration_s", "seed", "dt_s", "nas_period_s",
-                   "box_last_s", "tolerance", "compare", "profile", "settled_before_fraction"}
+                   "box_last_s", "tolerance", "compare", "profile", "settled_before_fraction",
+                   "max_duration_s"}
 SETTING_KEYS = {"name", "arena", "cue_radius_m", "robots", "algos", "thesis", "series",
-                "duration_s", "behaviour", "world", "trend"}
+                "duration_s", "behaviour", "world", "trend", "extend", "length_reason"}
 CSV_EVERY = 10
 #: a row is settled when the steady-state band was entered before this fraction of the run
 SETTLED_BEFORE_FRACTION = 0.8
+#: a row is flat when the 95 % interval of its drift lies within +-this fraction of its level
+FLAT_TOLERANCE = 0.05
+#: an unsettled, not flat row's setting runs on to this many times its duration (capped)
+EXTEND_FACTOR = 2.0
 ALPHA_LEVEL = 0.05
 #: the issue's comparison: the algorithm that shares Q-tables against the one that learns alone
 SHARING = algo_names(uses_q_table=True, shares=True)[0]
@@ -55,7 +61,9 @@ ALONE = algo_names(uses_q_table=True, shares=False)[0]
 
 def _is_main(c: dict) -> bool:
     return c["a"] == SHARING and c["b"] == ALONE
-RESULTS_VERSION = 2
+RESULTS_VERSION = 3
+#: versions --check re-derives (a version-2 report renders as it was written)
+READABLE_VERSIONS = (2, 3)
 
 
 @dataclass
@@ -72,6 +80,10 @@ class Setting:
     world: dict = field(default_factory=dict)
     #: part of the trend of SRLA - RLA against the cue-to-arena ratio
     trend: bool = True
+    #: False: the run keeps its duration (e.g. a real experiment's length), never extended
+    extend: bool = True
+    #: why a fixed-length setting has its length (said in the report)
+    length_reason: str = ""
 
     @property
     def slug(self) -> str:
@@ -100,6 +112,8 @@ class Experiment:
     path: Path
     profile: str = "thesis"
     settled_before_fraction: float = SETTLED_BEFORE_FRACTION
+    #: settings whose rows are not settled (and not flat) run on up to this long; None: duration_s
+    max_duration_s: float | None = None
 
 
 def load_experiment(path: Path) -> Experiment:
@@ -130,7 +144,8 @@ def load_experiment(path: Path) -> Experiment:
             int(s["robots"]), list(s["algos"]),
             {k: float(v) for k, v in s.get("thesis", {}).items()}, str(s.get("series", "")),
             None if "duration_s" not in s else float(s["duration_s"]),
-            dict(s.get("behaviour", {})), dict(s.get("world", {})), bool(s.get("trend", True))))
+            dict(s.get("behaviour", {})), dict(s.get("world", {})), bool(s.get("trend", True)),
+            bool(s.get("extend", True)), str(s.get("length_reason", ""))))
     if not settings:
         raise ValueError(f"{path}: no [[setting]] tables")
     names = [s.name for s in settings]
@@ -145,7 +160,8 @@ def load_experiment(path: Path) -> Experiment:
         settings=settings, world=dict(data.get("world", {})),
         behaviour=dict(data.get("behaviour", {})), path=Path(path),
         profile=str(exp.get("profile", "thesis")),
-        settled_before_fraction=float(exp.get("settled_before_fraction", SETTLED_BEFORE_FRACTION)))
+        settled_before_fraction=float(exp.get("settled_before_fraction", SETTLED_BEFORE_FRACTION)),
+        max_duration_s=None if "max_duration_s" not in exp else float(exp["max_duration_s"]))
 
 
 def scenario_for(exp: Experiment, s: Setting, algos=None, duration_s=None) -> dict:
@@ -169,9 +185,8 @@ def setups_for(exp: Experiment):
 def run_file(path: Path, out: Path, *, workers: int = 2, dask_scheduler: str | None = None,
              engine: str = "numba", trials: int | None = None, duration_s: float | None = None,
              progress: bool = True, profile: str | None = None,
-             series: list[str] | None = None) -> dict:
+             series: list[str] | None = None, max_duration_s: float | None = None) -> dict:
     from kobot.sim import plots  # imported now: a long run must not meet a changed module at its end
-    from kobot.sim.runner import run_settings
 
     try:
         raw = tomllib.loads(Path(path).read_text())
@@ -191,6 +206,12 @@ def run_file(path: Path, out: Path, *, workers: int = 2, dask_scheduler: str | N
         exp.duration_s = duration_s
         for s in exp.settings:
             s.duration_s = None
+        exp.max_duration_s = None  # a run of another length is not extended unless asked
+    if max_duration_s is not None:
+        exp.max_duration_s = max_duration_s
+    if exp.max_duration_s is not None and exp.max_duration_s < exp.duration_s:
+        raise ValueError(f"max_duration_s = {exp.max_duration_s:g} s is shorter than duration_s = "
+                         f"{exp.duration_s:g} s: give at least the run length")
     if profile is not None:
         exp.profile = profile
     if series:
@@ -203,18 +224,12 @@ def run_file(path: Path, out: Path, *, workers: int = 2, dask_scheduler: str | N
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     per_setting = setups_for(exp)
-    flat = [su for group in per_setting for su in group]
     t0 = time.perf_counter()
-    batches = run_settings(flat, exp.trials, exp.seed, engine=engine, workers=workers,
-                           dask_scheduler=dask_scheduler, progress=progress,
-                           label=f"kobot experiment {exp.name}")
+    by_setting, batches, history = run_until_settled(
+        exp, per_setting, engine=engine, workers=workers, dask_scheduler=dask_scheduler,
+        progress=progress)
     wall = time.perf_counter() - t0
-    by_setting = []
-    k = 0
-    for group in per_setting:
-        by_setting.append(batches[k:k + len(group)])
-        k += len(group)
-    data = collect(exp, by_setting)
+    data = collect(exp, by_setting, history)
     data["profile"] = prof.name
     data["profile_file"] = _relative(prof.path)
     data["run"] = {
@@ -240,8 +255,79 @@ def run_file(path: Path, out: Path, *, workers: int = 2, dask_scheduler: str | N
     except Exception as exc:  # noqa: BLE001 - report it, keep the data written above
         print(f"kobot experiment: a figure failed ({type(exc).__name__}: {exc}); the data and "
               f"report are in {out}", file=sys.stderr)
-    print(f"kobot experiment: {len(flat)} runs x {exp.trials} trials in {wall:.1f} s; wrote {out}")
+    extended = sum(len(h) > 1 for h in history)
+    print(f"kobot experiment: {len(batches)} runs x {exp.trials} trials in {wall:.1f} s "
+          f"({extended} setting{'s' if extended != 1 else ''} extended); wrote {out}")
     return summary
+
+
+def _unique_runs(per_setting) -> tuple[list, list[list[int]]]:
+    """The distinct runs of the settings (two settings may hold the very same setup, e.g. one
+    arena in two series: it runs once) and, per setting and algorithm, the index of its run."""
+    unique: list = []
+    index = []
+    for group in per_setting:
+        row = []
+        for su in group:
+            k = next((u for u, other in enumerate(unique) if other == su), None)
+            if k is None:
+                unique.append(su)
+                k = len(unique) - 1
+            row.append(k)
+        index.append(row)
+    return unique, index
+
+
+def settings_to_extend(exp: Experiment, summary: dict) -> dict[int, float]:
+    """Setting index -> the duration to continue it to: every setting (extend = true) with a
+    row that is neither settled nor flat, below max_duration_s, goes to EXTEND_FACTOR times its
+    duration, capped at max_duration_s."""
+    cap = exp.max_duration_s if exp.max_duration_s is not None else exp.duration_s
+    want = {}
+    for i, (setting, s) in enumerate(zip(exp.settings, summary["settings"])):
+        duration = max(a["duration_s"] for a in s["algos"])
+        if not setting.extend or duration >= cap:
+            continue
+        if any(not a["settled"] and not a.get("flat", False) for a in s["algos"]):
+            want[i] = min(EXTEND_FACTOR * duration, cap)
+    return want
+
+
+def run_until_settled(exp: Experiment, per_setting, *, engine="numba", workers=1,
+                      dask_scheduler=None, progress=True):
+    """Run every distinct setup once, then continue the settings that are not settled (see
+    settings_to_extend) until none qualifies. Returns the batches per setting (a shared run
+    appears under every setting that holds it), the distinct batches, and per setting the
+    durations it ran to (first pass first)."""
+    from kobot.sim.runner import continue_settings, run_settings
+
+    unique, index = _unique_runs(per_setting)
+    label = f"kobot experiment {exp.name}"
+    batches = run_settings(unique, exp.trials, exp.seed, engine=engine, workers=workers,
+                           dask_scheduler=dask_scheduler, progress=progress, label=label)
+    history = [[float(per_setting[i][0].duration_s)] for i in range(len(per_setting))]
+    while True:
+        by_setting = [[batches[k] for k in row] for row in index]
+        want = settings_to_extend(exp, derive(collect(exp, by_setting, history)))
+        if not want:
+            return by_setting, batches, history
+        target = [float(b.setup.duration_s) for b in batches]
+        changed = True
+        while changed:  # a setting's algorithms, and a run shared by settings, go together
+            changed = False
+            for i, row in enumerate(index):
+                d = max([want.get(i, 0.0)] + [target[k] for k in row])
+                for k in row:
+                    if target[k] < d:
+                        target[k] = d
+                        changed = True
+        batches = continue_settings(batches, target, engine=engine, workers=workers,
+                                    dask_scheduler=dask_scheduler, progress=progress,
+                                    label=f"{label} (longer runs)")
+        for i, row in enumerate(index):
+            d = float(batches[row[0]].setup.duration_s)
+            if d != history[i][-1]:
+                history[i].append(d)
 
 
 def _relative(path: Path) -> str:
@@ -253,17 +339,25 @@ def _relative(path: Path) -> str:
 
 
 # ------------------------------------------------------------------------------ data -> numbers
-def collect(exp: Experiment, by_setting) -> dict:
-    """The raw material of a report: per setting and algorithm, every trial's values."""
+def _trial_digests(nas: np.ndarray) -> list[str]:
+    """A short fingerprint of each trial's NAS series: equal exactly when the series are."""
+    return [hashlib.sha256(np.ascontiguousarray(row, dtype=np.float64).tobytes()).hexdigest()[:16]
+            for row in np.atleast_2d(nas)]
+
+
+def collect(exp: Experiment, by_setting, history=None) -> dict:
+    """The raw material of a report: per setting and algorithm, every trial's values.
+    history: per setting, the durations it ran to (first pass first)."""
     settings = []
-    for s, batches in zip(exp.settings, by_setting):
+    for i, (s, batches) in enumerate(zip(exp.settings, by_setting)):
         algos = []
         for b in batches:
             times = b.sample_times_s
             curve = np.median(moving_average(b.nas), axis=0)
             k = steady_state_index(curve)
             duration = float(b.setup.duration_s)
-            algos.append({
+            third, last = quarter_means(b.nas)
+            entry = {
                 "algo": b.setup.algo,
                 "steady_trials": [round(float(v), 6) for v in nas_final(b.nas)],
                 "mean_trials": [round(float(v), 6) for v in b.nas.mean(axis=1)],
@@ -271,19 +365,64 @@ def collect(exp: Experiment, by_setting) -> dict:
                 "steady_state_s": None if k is None else float(times[k]),
                 "duration_s": duration,
                 "final_smoothed_median": round(float(curve[-1]), 6),
-            })
+                "third_quarter_trials": [round(float(v), 6) for v in third],
+                "last_quarter_trials": [round(float(v), 6) for v in last],
+                "nas_digest_trials": _trial_digests(b.nas),
+            }
+            if b.result is not None and b.result.run_state is not None:
+                entry["q_updates_per_robot_trials"] = [
+                    round(float(v), 3) for v in b.q_updates.mean(axis=1)]
+                entry["actions_per_robot_trials"] = [
+                    round(float(v), 3) for v in b.actions_started.mean(axis=1)]
+            algos.append(entry)
+        durations = (history[i] if history is not None
+                     else [float(batches[0].setup.duration_s)])
         settings.append({"name": s.name, "series": s.series, "arena": list(s.arena),
                          "cue_radius_m": s.cue_radius_m, "robots": s.robots,
                          "ratio": round(s.ratio, 6), "thesis": s.thesis, "algos": algos,
-                         "behaviour": s.behaviour, "world": s.world, "trend": s.trend})
+                         "behaviour": s.behaviour, "world": s.world, "trend": s.trend,
+                         "extend": s.extend, "length_reason": s.length_reason,
+                         "durations_s": [float(d) for d in durations]})
+    cap = exp.max_duration_s if exp.max_duration_s is not None else exp.duration_s
     return {"version": RESULTS_VERSION, "experiment": exp.name, "title": exp.title,
             "file": _relative(exp.path), "trials": exp.trials, "duration_s": exp.duration_s,
-            "seed": exp.seed, "dt_s": exp.dt_s, "nas_period_s": exp.nas_period_s,
+            "max_duration_s": float(cap), "seed": exp.seed, "dt_s": exp.dt_s,
+            "nas_period_s": exp.nas_period_s,
             "settled_before_fraction": exp.settled_before_fraction, "settings": settings}
 
 
 def _r(v, nd=4):
     return None if v is None else round(float(v), nd)
+
+
+def _derive_drift_and_learning(a: dict, rng: np.random.Generator) -> None:
+    """A row's drift (last quarter - third quarter, per trial; mean over trials with its
+    bootstrap 95 % interval), whether it is flat, and the median learning counts."""
+    third = np.asarray(a["third_quarter_trials"], dtype=np.float64)
+    last = np.asarray(a["last_quarter_trials"], dtype=np.float64)
+    d = last - third
+    lo, hi = bootstrap_mean_ci(d, rng)
+    level = float(last.mean())
+    a["drift"], a["drift_ci"], a["level"] = _r(d.mean()), [_r(lo), _r(hi)], _r(level)
+    band = FLAT_TOLERANCE * abs(level)
+    a["flat"] = bool(level > 0 and -band <= lo and hi <= band)
+    for key, trials in (("q_updates_median", "q_updates_per_robot_trials"),
+                        ("actions_median", "actions_per_robot_trials")):
+        a[key] = _r(np.median(a[trials]), 3) if a.get(trials) else None
+
+
+def _degenerate(x: dict, y: dict) -> dict | None:
+    """Why a comparison of two learning algorithms cannot show anything, or None: their trials
+    are the very same runs (every trial's NAS series equal), and/or no robot learned (median
+    Q-table updates per robot 0)."""
+    dx, dy = x.get("nas_digest_trials"), y.get("nas_digest_trials")
+    same = int(sum(p == q for p, q in zip(dx or [], dy or [])))
+    identical = bool(dx) and dx == dy
+    unlearned = [a["algo"] for a in (x, y) if a.get("q_updates_median") == 0]
+    if not identical and not unlearned:
+        return None
+    return {"identical_trials": same, "trials": len(dx or []), "identical": identical,
+            "no_learning": unlearned}
 
 
 def derive(data: dict) -> dict:
@@ -292,10 +431,15 @@ def derive(data: dict) -> dict:
     out = json.loads(json.dumps(data))  # a deep copy that stays JSON
     rng = np.random.Generator(np.random.PCG64(int(data["seed"]) + 12_345))
     frac = float(data["settled_before_fraction"])
+    v3 = int(data.get("version", 2)) >= 3
+    # its own stream, so the comparisons' intervals do not depend on whether drift is computed
+    drift_rng = np.random.Generator(np.random.PCG64(int(data["seed"]) + 54_321))
     diffs = []
     for s in out["settings"]:
         by = {a["algo"]: a for a in s["algos"]}
         for a in s["algos"]:
+            if v3:
+                _derive_drift_and_learning(a, drift_rng)
             v = np.asarray(a["steady_trials"])
             q1, med, q3 = np.quantile(v, [0.25, 0.5, 0.75])
             a["steady_median"], a["steady_q1"], a["steady_q3"] = _r(med), _r(q1), _r(q3)
@@ -322,6 +466,8 @@ def derive(data: dict) -> dict:
                               "mean_difference": _r(xm.mean() - ym.mean()),
                               "mean_ci": [_r(cim[0]), _r(cim[1])],
                               "mean_p": _r(mann_whitney_p(xm, ym), 5)})
+                if v3 and _is_main(comps[-1]):
+                    comps[-1]["degenerate"] = _degenerate(by[hi], by[lo])
         s["comparisons"] = comps
         if SHARING in by and ALONE in by:
             diffs.append(s)
@@ -395,11 +541,23 @@ def _verdict(comp: dict) -> str:
 def render_report(summary: dict) -> str:
     """The report, from results.json alone."""
     run = summary.get("run", {})
+    v3 = int(summary.get("version", 2)) >= 3
     L = [f"# {summary.get('title') or summary['experiment']}", ""]
     L += [f"Generated by `{run.get('command', 'kobot experiment')}` from `{summary.get('file', '')}` "
           f"with the `{summary.get('profile', '')}` profile (`{summary.get('profile_file', '')}`): "
           f"{summary['trials']} trials per setting, dt = {summary['dt_s']} s, seed "
           f"{summary['seed']}, NAS sampled every {summary['nas_period_s']:g} s.", ""]
+    if v3:
+        cap = summary["max_duration_s"]
+        n_ext = sum(len(s["durations_s"]) > 1 for s in summary["settings"])
+        L += [f"Runs last {summary['duration_s']:,.0f} s unless a setting sets its own length. "
+              + (f"A setting with a row that is neither settled nor flat (below) is continued to "
+                 f"{EXTEND_FACTOR:g} times its duration, all its algorithms alike, up to "
+                 f"max_duration_s = {cap:,.0f} s, until no setting qualifies; settings with "
+                 f"extend = false keep their length. {n_ext} of {len(summary['settings'])} "
+                 "settings were extended."
+                 if cap > summary["duration_s"] else
+                 f"max_duration_s = {cap:,.0f} s: no setting is extended."), ""]
     if run:
         L += [f"Wall time {run['wall_s']} s for {run['robot_steps']:,} robot-steps "
               f"({run['robot_steps_per_s']:,.0f} robot-steps/s, {run['workers']} workers; "
@@ -409,7 +567,16 @@ def render_report(summary: dict) -> str:
           "*Settled*: the moving-averaged (1000 samples) median curve stays within ±5 % of its "
           "level over the last 500 samples, and entered that band before "
           f"{summary['settled_before_fraction'] * 100:.0f} % of the run; otherwise the row is "
-          "*not settled* and needs a longer run. SRLA − RLA: difference of the trial means of "
+          + ("*not settled*. *Drift*, for information beside that criterion: per trial, the mean "
+             "NAS of the last quarter of the run minus that of the third quarter; the table gives "
+             "its mean over trials with a percentile-bootstrap 95 % interval, and the row is "
+             f"*flat* when that interval lies within ±{FLAT_TOLERANCE * 100:.0f} % of the level "
+             "(the mean NAS of the last quarter). A comparison is *degenerate* when the two "
+             "algorithms' trials are the very same runs (every trial's NAS series equal) or no "
+             "robot of one of them learned anything (median Q-table updates per robot 0): it "
+             "cannot show a difference. " if v3 else
+             "*not settled* and needs a longer run. ")
+          + "SRLA − RLA: difference of the trial means of "
           "steady-state NAS, percentile-bootstrap 95 % interval (10 000 resamples), two-sided "
           "Mann-Whitney p; the verdict needs both the interval off 0 and p < 0.05. The last column "
           "compares the mean NAS over the whole run (how fast the swarm aggregates), for "
@@ -419,32 +586,50 @@ def render_report(summary: dict) -> str:
              if any(str(s.get("series", "")).startswith("ratio") for s in summary["settings"])
              else "."),
           ""]
-    L += ["## NAS per setting", "",
-          "| setting | series | robots | ratio | algorithm | steady-state NAS | mean NAS | thesis | settled |",
-          "|---|---|---|---|---|---|---|---|---|"]
+    L += ["## NAS per setting", ""]
+    if v3:
+        L += ["| setting | series | robots | ratio | algorithm | steady-state NAS | mean NAS | thesis | "
+              "duration | drift [95 % CI] | Q updates / actions per robot | settled |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    else:
+        L += ["| setting | series | robots | ratio | algorithm | steady-state NAS | mean NAS | thesis | settled |",
+              "|---|---|---|---|---|---|---|---|---|"]
     for s in summary["settings"]:
         for a in s["algos"]:
             ss = a["steady_state_s"]
             settled = (f"yes ({ss:,.0f} s)" if a["settled"] else
                        ("**not settled**" if ss is None else f"**not settled** (band entered at {ss:,.0f} s)"))
+            extra = ""
+            if v3:
+                if not a["settled"] and a["flat"]:
+                    settled = (f"not settled (band test); drift within ±{FLAT_TOLERANCE * 100:.0f} %"
+                               + ("" if ss is None else f" (band entered at {ss:,.0f} s)"))
+                learn = ("–" if a["q_updates_median"] is None else
+                         f"{a['q_updates_median']:,.1f} / {a['actions_median']:,.1f}")
+                lo, hi = a["drift_ci"]
+                extra = (f"{_duration_cell(s, a)} | {_signed(a['drift'])} [{_signed(lo)}, "
+                         f"{_signed(hi)}]{' flat' if a['flat'] else ''} | {learn} | ")
             L.append(f"| {s['name']} | {s['series']} | {s['robots']} | {s['ratio']:.3f} | "
                      f"{a['algo'].upper()} | {_fmt(a['steady_median'])} [{_fmt(a['steady_q1'])}, "
                      f"{_fmt(a['steady_q3'])}] | {_fmt(a['nas_mean_median'])} | "
-                     f"{_fmt(a['thesis'])} | {settled} |")
+                     f"{_fmt(a['thesis'])} | {extra}{settled} |")
     L += ["", "## SRLA − RLA", "",
           "| setting | ratio | SRLA − RLA | 95 % CI | p | verdict | thesis SRLA − RLA | mean NAS over the run: SRLA − RLA [95 % CI], p |",
           "|---|---|---|---|---|---|---|---|"]
-    n_srla, n_rla, n_none, n_cmp = 0, 0, 0, 0
+    n_srla, n_rla, n_none, n_cmp, n_deg = 0, 0, 0, 0, 0
     for s in summary["settings"]:
         for c in s["comparisons"]:
             if not _is_main(c):
                 continue
             v = _verdict(c)
+            if c.get("degenerate"):
+                v = _degenerate_text(c, s)
             if "same_as" not in s:          # a run two series share is counted once
                 n_cmp += 1
                 n_srla += v == "SRLA higher"
                 n_rla += v == "RLA higher"
                 n_none += v == "no difference shown"
+                n_deg += bool(c.get("degenerate"))
             th = s["thesis"]
             thd = f"{th[SHARING] - th[ALONE]:+.2f}" if SHARING in th and ALONE in th else "–"
             name = s["name"] + (f" (the run of {s['same_as']}, counted once)"
@@ -456,7 +641,9 @@ def render_report(summary: dict) -> str:
     L += [""]
     if n_cmp:
         L.append(f"Of {n_cmp} setting{'s' if n_cmp != 1 else ''}, SRLA is higher in {n_srla} (95 % interval above 0 and "
-                 f"p < {ALPHA_LEVEL}), RLA is higher in {n_rla}, and {n_none} show no difference.")
+                 f"p < {ALPHA_LEVEL}), RLA is higher in {n_rla}, and {n_none} show no difference"
+                 + (f"; {n_deg} {'is' if n_deg == 1 else 'are'} degenerate (no comparison possible)."
+                    if n_deg else "."))
         t = summary.get("trend")
         if t:
             lo, hi = t["slope_ci"]
@@ -484,7 +671,9 @@ def render_report(summary: dict) -> str:
                      f"[{_signed(c['ci'][0])}, {_signed(c['ci'][1])}] | {c['p']:.4f} | {_verdict(c)} |")
     unsettled = [(s, a) for s in summary["settings"] for a in s["algos"] if not a["settled"]]
     L += ["", "## Settling", ""]
-    if unsettled:
+    if v3:
+        L += _settling_v3(summary)
+    elif unsettled:
         L.append(f"{len(unsettled)} of {sum(len(s['algos']) for s in summary['settings'])} rows are "
                  "not settled: their steady-state values are provisional and the experiment must "
                  "run longer for them: " + ", ".join(f"{s['name']} {a['algo'].upper()}"
@@ -505,6 +694,75 @@ def render_report(summary: dict) -> str:
           "![Steady-state NAS per trial](nas_boxplots.png)", "",
           "![SRLA - RLA against the ratio](srla_minus_rla.png)", "", "![Arena](arena.png)", ""]
     return "\n".join(L) + "\n"
+
+
+def _duration_cell(s: dict, a: dict) -> str:
+    d = a["duration_s"]
+    hist = s["durations_s"]
+    cell = f"{d:,.0f} s"
+    if len(hist) > 1:
+        cell += f" (extended from {hist[0]:,.0f} s)"
+    if not s.get("extend", True):
+        cell += " (fixed" + (f": {s['length_reason']})" if s.get("length_reason") else ")")
+    return cell
+
+
+def _degenerate_text(c: dict, s: dict) -> str:
+    g = c["degenerate"]
+    by = {a["algo"]: a for a in s["algos"]}
+    why = []
+    if g["identical"]:
+        why.append(f"{c['a'].upper()} and {c['b'].upper()} trials identical "
+                   f"({g['identical_trials']} of {g['trials']} NAS series equal)")
+    counts = "; ".join(
+        f"{k.upper()} {by[k]['q_updates_median']:,.1f} Q-table updates, "
+        f"{by[k]['actions_median']:,.1f} actions per robot"
+        for k in (c["a"], c["b"]) if by[k].get("q_updates_median") is not None)
+    if g["no_learning"]:
+        why.append("no robot learned: " + counts)
+    elif counts:
+        why.append("medians: " + counts)
+    return "**degenerate**: " + "; ".join(why)
+
+
+def _settling_v3(summary: dict) -> list[str]:
+    """The settling section, from the rows' flags: what is settled, what only drifts within
+    the band, what is fixed by design, what reached max_duration_s still moving."""
+    rows = [(s, a) for s in summary["settings"] for a in s["algos"]]
+    cap = summary["max_duration_s"]
+
+    def names(group):
+        return ", ".join(f"{s['name']} {a['algo'].upper()}" for s, a in group)
+
+    settled = [r for r in rows if r[1]["settled"]]
+    flat = [r for r in rows if not r[1]["settled"] and r[1]["flat"]]
+    moving = [r for r in rows if not r[1]["settled"] and not r[1]["flat"]]
+    fixed = [r for r in moving if not r[0].get("extend", True)]
+    capped = [r for r in moving if r[0].get("extend", True) and r[1]["duration_s"] >= cap]
+    rest = [r for r in moving if r not in fixed and r not in capped]
+    extended = [s for s in summary["settings"] if len(s["durations_s"]) > 1]
+    L = [f"{len(settled)} of {len(rows)} rows are settled."]
+    if extended:
+        L.append("Extended: " + ", ".join(
+            f"{s['name']} ({' → '.join(f'{d:,.0f}' for d in s['durations_s'])} s)" for s in extended) + ".")
+    if flat:
+        L.append(f"{len(flat)} row{'s are' if len(flat) != 1 else ' is'} not settled by the band test "
+                 f"but flat (drift interval within ±{FLAT_TOLERANCE * 100:.0f} % of the level): "
+                 f"{names(flat)}.")
+    if fixed:
+        reasons = sorted({s.get("length_reason", "") for s, _ in fixed} - {""})
+        L.append(f"{len(fixed)} row{'s are' if len(fixed) != 1 else ' is'} not settled in "
+                 "fixed-length settings (extend = false"
+                 + (f": {'; '.join(reasons)}" if reasons else "") + "); their values are the "
+                 f"state at that length, not a steady state: {names(fixed)}.")
+    if capped:
+        L.append(f"{len(capped)} row{'s are' if len(capped) != 1 else ' is'} neither settled nor "
+                 f"flat at max_duration_s = {cap:,.0f} s: their steady-state values are "
+                 f"provisional and would need a longer max_duration_s: {names(capped)}.")
+    if rest:  # only when the run was cut short of the extension loop (not by run_file)
+        L.append(f"{len(rest)} row{'s are' if len(rest) != 1 else ' is'} neither settled nor flat "
+                 f"below max_duration_s: {names(rest)}.")
+    return L
 
 
 def merge_dirs(parts: list[Path], out: Path, file: str | None = None) -> dict:
@@ -564,9 +822,9 @@ def check_dir(directory: Path) -> list[str]:
         raise ValueError(f"{directory}: no results.json (run kobot experiment --out {directory})") from None
     except json.JSONDecodeError as exc:
         raise ValueError(f"{directory}/results.json: not valid JSON: {exc}") from None
-    if stored.get("version") != RESULTS_VERSION:
+    if stored.get("version") not in READABLE_VERSIONS:
         raise ValueError(f"{directory}/results.json: results version {stored.get('version')!r}, "
-                         f"this kobot writes {RESULTS_VERSION}: regenerate it")
+                         f"this kobot reads {', '.join(map(str, READABLE_VERSIONS))}: regenerate it")
     problems = []
     rebuilt = derive(_raw_part(stored))
     for key in ("settings", "trend"):
@@ -588,7 +846,8 @@ def check_dir(directory: Path) -> list[str]:
 
 
 _DERIVED_ALGO_KEYS = ("steady_median", "steady_q1", "steady_q3", "steady_mean", "nas_mean_median",
-                      "settled", "thesis")
+                      "settled", "thesis", "drift", "drift_ci", "level", "flat", "q_updates_median",
+                      "actions_median")
 
 
 def _raw_part(stored: dict) -> dict:

@@ -11,6 +11,9 @@ convert values without surprises. The limits:
 | ``name``, ``title`` | strings (``name`` non-empty, at most 200 characters) |
 | ``trials`` | integer 1..1000 |
 | ``duration_s`` | finite number, 0 < d <= 1e8 s (about three years of robot time) |
+| ``max_duration_s`` | finite number, duration_s <= m <= 1e8 s |
+| ``extend`` | boolean (a setting's; false: never continued past its duration) |
+| ``length_reason`` | string (why a fixed-length setting has its length) |
 | ``seed`` | integer 0..2**63 - 1 |
 | ``dt_s`` | finite number, 0 < dt <= 10 s |
 | ``nas_period_s`` | finite number, 0 < p <= duration_s |
@@ -112,6 +115,11 @@ def check_experiment(data: dict, path) -> None:
         _int(where, "trials", exp["trials"], 1, MAX_TRIALS)
     duration = exp.get("duration_s", 500_000)
     _num(where, "duration_s", duration, 0.0, MAX_DURATION_S)
+    if "max_duration_s" in exp:
+        _num(where, "max_duration_s", exp["max_duration_s"], 0.0, MAX_DURATION_S)
+        if exp["max_duration_s"] < duration:
+            _fail(where, "max_duration_s", exp["max_duration_s"],
+                  f"at least duration_s ({duration:g} s): the longest a run may be continued to")
     if "seed" in exp:
         _int(where, "seed", exp["seed"], 0, MAX_SEED)
     if "dt_s" in exp:
@@ -134,6 +142,10 @@ def check_experiment(data: dict, path) -> None:
             _cue(where, s["cue_radius_m"], arena)
         if "robots" in s:
             _int(where, "robots", s["robots"], 1, MAX_ROBOTS)
+        if "extend" in s and not isinstance(s["extend"], bool):
+            _fail(where, "extend", s["extend"], "true or false")
+        if "length_reason" in s:
+            _str(where, "length_reason", s["length_reason"], empty_ok=True)
         if "algos" in s:
             algos = s["algos"]
             if not (isinstance(algos, list) and algos):

@@ -8,6 +8,10 @@
   samples, or None when even the last 500 samples leave that band (not settled).
 - ``nas_final``: the mean raw NAS over the last 10 % of a run, per trial; a setting is reported
   as the median and quartiles of nas_final over its trials.
+- Drift (information beside the steady-state criterion, not a replacement for it): per trial,
+  the mean raw NAS of the last quarter of the run minus that of the third quarter
+  (:func:`quarter_means`); ``kobot experiment`` calls a row *flat* when the bootstrap interval
+  of the mean drift over trials lies within +-5 % of the level (the mean last-quarter NAS).
 """
 
 from __future__ import annotations
@@ -59,6 +63,17 @@ def nas_final(nas, fraction: float = FINAL_FRACTION) -> np.ndarray:
         raise ValueError(f"fraction must be in (0, 1] (got {fraction})")
     k = max(1, round(fraction * x.shape[1]))
     return x[:, -k:].mean(axis=1)
+
+
+def quarter_means(nas) -> tuple[np.ndarray, np.ndarray]:
+    """Per trial: mean raw NAS over the third quarter of the samples and over the last quarter
+    (sample k of n is in quarter floor(4 k / n)); nas: trials x samples, at least 4 samples."""
+    x = np.atleast_2d(np.asarray(nas, dtype=np.float64))
+    n = x.shape[1]
+    if n < 4:
+        raise ValueError(f"quarter_means needs at least 4 samples per trial (got {n})")
+    half, three = n // 2, (3 * n) // 4
+    return x[:, half:three].mean(axis=1), x[:, three:].mean(axis=1)
 
 
 def summarise(nas, sample_times_s) -> dict:

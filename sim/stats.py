@@ -9,6 +9,7 @@ Everything is numpy and seeded, so a report's numbers are re-derived exactly fro
   from about 8 trials per group; the experiments here use at least 20.
 - :func:`bootstrap_diff_ci`: percentile bootstrap of the difference of means of two independent
   samples (each resampled with replacement within itself).
+- :func:`bootstrap_mean_ci`: percentile bootstrap of one sample's mean (a row's drift).
 - :func:`trend`: least-squares slope of per-setting differences against a covariate, with a
   bootstrap interval that resamples trials within every setting, and Spearman's rank
   correlation of the setting-level values.
@@ -69,6 +70,17 @@ def bootstrap_diff_ci(a, b, rng: np.random.Generator, n_boot: int = N_BOOTSTRAP,
     ib = rng.integers(0, b.size, size=(n_boot, b.size))
     d = a[ia].mean(axis=1) - b[ib].mean(axis=1)
     lo, hi = np.quantile(d, [(1 - level) / 2, 1 - (1 - level) / 2])
+    return float(lo), float(hi)
+
+
+def bootstrap_mean_ci(a, rng: np.random.Generator, n_boot: int = N_BOOTSTRAP,
+                      level: float = 0.95) -> tuple[float, float]:
+    """Percentile bootstrap interval of mean(a) (trials resampled with replacement)."""
+    a = np.asarray(a, dtype=np.float64).ravel()
+    if a.size == 0:
+        raise ValueError("bootstrap_mean_ci needs a non-empty sample")
+    idx = rng.integers(0, a.size, size=(n_boot, a.size))
+    lo, hi = np.quantile(a[idx].mean(axis=1), [(1 - level) / 2, 1 - (1 - level) / 2])
     return float(lo), float(hi)
 
 

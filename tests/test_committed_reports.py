@@ -12,7 +12,7 @@ from kobot.sim.experiment import check_dir
 
 RESULTS = Path(__file__).resolve().parents[1] / "experiments" / "results"
 COMMITTED = sorted(p.parent for p in RESULTS.rglob("results.json")
-                   if '"version": 2' in p.read_text()[:200])
+                   if any(f'"version": {v}' in p.read_text()[:200] for v in (2, 3)))
 
 
 @pytest.mark.parametrize("directory", COMMITTED, ids=[p.relative_to(RESULTS).as_posix() for p in COMMITTED])
