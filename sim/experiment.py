@@ -261,17 +261,22 @@ def run_file(path: Path, out: Path, *, workers: int = 2, dask_scheduler: str | N
     return summary
 
 
-def _unique_runs(per_setting) -> tuple[list, list[list[int]]]:
+def _unique_runs(per_setting, extend=None) -> tuple[list, list[list[int]]]:
     """The distinct runs of the settings (two settings may hold the very same setup, e.g. one
-    arena in two series: it runs once) and, per setting and algorithm, the index of its run."""
+    arena in two series: it runs once) and, per setting and algorithm, the index of its run.
+    extend: per setting, whether it may be continued; a fixed-length setting never shares a
+    run with one that may be (the shared run would be continued past the fixed length)."""
     unique: list = []
+    keys: list = []
     index = []
-    for group in per_setting:
+    for i, group in enumerate(per_setting):
+        flag = True if extend is None else bool(extend[i])
         row = []
         for su in group:
-            k = next((u for u, other in enumerate(unique) if other == su), None)
+            k = next((u for u, other in enumerate(keys) if other == (flag, su)), None)
             if k is None:
                 unique.append(su)
+                keys.append((flag, su))
                 k = len(unique) - 1
             row.append(k)
         index.append(row)
@@ -301,7 +306,7 @@ def run_until_settled(exp: Experiment, per_setting, *, engine="numba", workers=1
     durations it ran to (first pass first)."""
     from kobot.sim.runner import continue_settings, run_settings
 
-    unique, index = _unique_runs(per_setting)
+    unique, index = _unique_runs(per_setting, [s.extend for s in exp.settings])
     label = f"kobot experiment {exp.name}"
     batches = run_settings(unique, exp.trials, exp.seed, engine=engine, workers=workers,
                            dask_scheduler=dask_scheduler, progress=progress, label=label)

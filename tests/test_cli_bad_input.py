@@ -169,6 +169,10 @@ ROWS = [
     ("experiment-short", "experiment {demo} --out {dir} --duration 5", 2,
      "shorter than one NAS sample"),
     ("experiment-cue", "experiment {big_cue} --out {dir}", 2, "cue_radius_m = 5 is not allowed"),
+    ("experiment-max-duration", "experiment {demo} --out {dir} --max-duration 1000", 2,
+     "--max-duration 1000 is shorter than the run length"),
+    ("experiment-max-duration-zero", "experiment {demo} --out {dir} --max-duration 0", 2,
+     "--max-duration"),
     # --- kobot emulate
     ("emulate-no-serve", "emulate --robots 2", 2, "--serve"),
     ("emulate-port", "emulate --serve tcp --port 70000", 2, "--port"),

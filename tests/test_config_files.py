@@ -57,6 +57,12 @@ EXPERIMENT_FILES = [
     (GOOD_SETTING.replace("arena = [1.4, 2.8]", "arena = [1.4, inf]"), "arena = [1.4, inf]"),
     (GOOD_SETTING.replace('algos = ["rla"]', 'algos = ["dance"]'), "algos = 'dance'"),
     (GOOD_SETTING.replace("duration_s = 100", "duration_s = 100\ntrials = 0"), "trials = 0"),
+    (GOOD_SETTING.replace("duration_s = 100", "duration_s = 100\nmax_duration_s = 50"),
+     "max_duration_s = 50 is not allowed: at least duration_s (100 s)"),
+    (GOOD_SETTING.replace("duration_s = 100", "duration_s = 100\nmax_duration_s = inf"),
+     "max_duration_s = inf"),
+    (GOOD_SETTING + 'extend = "no"\n', "extend = 'no' is not allowed: true or false"),
+    (GOOD_SETTING + "length_reason = 3\n", "length_reason = 3"),
     ("agreement = 3\n", "agreement must be one or more [[agreement]] tables"),
     ('[[agreement]]\nalgo = "srla"\nrobots = 4\n', "missing arena, cue_radius_m, duration_s"),
     ('[[agreement]]\nalgo = "srla"\nrobots = 4\narena = [1.4, 2.8]\ncue_radius_m = 0.3\n'
