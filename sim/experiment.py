@@ -13,6 +13,17 @@ Writes into DIR:
   rebuild it and compare.
 
 Every sentence of the report whose claim depends on the numbers is computed from them.
+
+The run goes on until it settles (:func:`run_until_settled`): after the first pass, every setting
+(``extend = true``, the default) with a row that is neither settled nor flat, and shorter than
+``max_duration_s``, is continued to ``EXTEND_FACTOR`` times its duration (capped), all its
+algorithms alike, until no setting qualifies. Continued runs are the runs at the longer duration
+bit for bit (``simulate(..., resume=...)``). A setup that several settings hold runs once.
+
+results.json version 3 adds, per row, the final duration and the durations before it, the
+third- and last-quarter mean NAS of every trial (drift), each trial's NAS fingerprint (identical
+runs) and the Q-table updates and actions started per robot (degenerate comparisons); version 2
+files are still checked and rendered as they were written.
 """
 
 from __future__ import annotations
