@@ -86,3 +86,16 @@ def test_runs_continued_in_worker_processes_match_one_longer_run_in_one_process(
     again = continue_settings(first, [2000.0, 2000.0], workers=1, progress=False)
     for a, b in zip(again, scratch):
         np.testing.assert_array_equal(a.nas, b.nas)
+
+
+def test_runs_continued_on_a_dask_cluster_match_one_longer_run():
+    distributed = pytest.importorskip("distributed")
+    setups = [SimSetup(algo="srla", world=WORLD, n_robots=4, duration_s=600.0)]
+    first = run_settings(setups, 2, seed=4, workers=1, progress=False)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster:
+        longer = continue_settings(first, [1500.0], dask_scheduler=cluster.scheduler_address,
+                                   progress=False)
+    scratch = run_settings([setups[0].with_(duration_s=1500.0)], 2, seed=4, progress=False)
+    np.testing.assert_array_equal(longer[0].nas, scratch[0].nas)
+    np.testing.assert_array_equal(longer[0].merges, scratch[0].merges)
