@@ -732,12 +732,12 @@ def _degenerate_text(c: dict, s: dict) -> str:
                    f"({g['identical_trials']} of {g['trials']} NAS series equal)")
     counts = "; ".join(
         f"{k.upper()} {by[k]['q_updates_median']:,.1f} Q-table updates, "
-        f"{by[k]['actions_median']:,.1f} actions per robot"
+        f"{by[k]['actions_median']:,.1f} actions"
         for k in (c["a"], c["b"]) if by[k].get("q_updates_median") is not None)
     if g["no_learning"]:
-        why.append("no robot learned: " + counts)
+        why.append(f"nothing learned (median per robot: {counts})")
     elif counts:
-        why.append("medians: " + counts)
+        why.append(f"median per robot: {counts}")
     return "**degenerate**: " + "; ".join(why)
 
 

@@ -236,6 +236,6 @@ def test_the_report_calls_a5b_degenerate_with_its_numbers_and_a5_a_comparison(tm
     report = (out / "report.md").read_text()
     row = next(line for line in report.splitlines() if line.startswith("| A5b ") and "degenerate" in line)
     assert "SRLA and RLA trials identical (3 of 3 NAS series equal)" in row
-    assert "no robot learned: SRLA 0.0 Q-table updates" in row
+    assert "nothing learned (median per robot: SRLA 0.0 Q-table updates" in row
     assert "no difference shown" not in row
     assert "1 is degenerate (no comparison possible)" in report
