@@ -24,8 +24,6 @@ import numpy as np
 from kobot.controller.behaviours.dispatch import algo_code, behaviour_step, uses_q_table
 from kobot.controller.behaviours.layout import (
     ALGO_NAMES,
-    STATE_LM_CHANGES,
-    STATE_N_UPDATES,
     ALGO_SHARES,
     CMD_OMEGA_RAD_S,
     CMD_PARTNER_ID,
@@ -49,6 +47,8 @@ from kobot.controller.behaviours.layout import (
     OBS_SIZE,
     OBS_T_S,
     RAND_PER_STEP,
+    STATE_LM_CHANGES,
+    STATE_N_UPDATES,
 )
 from kobot.controller.behaviours.params import BehaviourParams
 from kobot.controller.behaviours.qtable import merge_q
@@ -514,8 +514,8 @@ __all__ = [
     "SimSetup",
     "fill_observation",
     "join_trials",
-    "select_trials",
     "run_steps",
+    "select_trials",
     "share_q_tables",
     "simulate",
     "trial_generators",

@@ -604,8 +604,8 @@ def render_report(summary: dict) -> str:
           ""]
     L += ["## NAS per setting", ""]
     if v3:
-        L += ["| setting | series | robots | ratio | algorithm | steady-state NAS | mean NAS | thesis | "
-              "duration | drift [95 % CI] | Q updates / actions per robot | settled |",
+        L += [("| setting | series | robots | ratio | algorithm | steady-state NAS | mean NAS | thesis | "
+               "duration | drift [95 % CI] | Q updates / actions per robot | settled |"),
               "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     else:
         L += ["| setting | series | robots | ratio | algorithm | steady-state NAS | mean NAS | thesis | settled |",

@@ -5,6 +5,7 @@ that cannot show anything (identical trials, nothing learned) is called degenera
 
 from __future__ import annotations
 
+import itertools
 import json
 from pathlib import Path
 
@@ -143,7 +144,7 @@ def test_settings_run_on_doubling_up_to_the_cap_and_stop_when_none_qualifies(ext
     by = {s["name"]: s for s in results["settings"]}
     hist = by["small"]["durations_s"]
     assert len(hist) > 1, "the small setting was expected to need a longer run"
-    assert all(b == min(2 * a, 4000) for a, b in zip(hist, hist[1:]))
+    assert all(b == min(2 * a, 4000) for a, b in itertools.pairwise(hist))
     for s in results["settings"]:        # every algorithm of a setting ran as long
         assert {a["duration_s"] for a in s["algos"]} == {s["durations_s"][-1]}
     assert by["fixed"]["durations_s"] == [1000.0]
@@ -167,7 +168,9 @@ def test_a_setup_two_settings_share_runs_once_and_is_reported_under_both_names(e
     _, out, results = extended
     by = {s["name"]: s for s in results["settings"]}
     assert by["small"]["algos"] == by["small again"]["algos"]
-    n_steps = lambda d: int(np.ceil(d / 0.512 - 1e-9))  # noqa: E731
+    def n_steps(d):
+        return int(np.ceil(d / 0.512 - 1e-9))
+
     small = by["small"]["durations_s"][-1]
     expected = 3 * 4 * (2 * n_steps(small) + 2 * n_steps(1000))   # small once, fixed once
     assert results["run"]["robot_steps"] == expected
@@ -216,7 +219,6 @@ def test_a5_changes_the_meeting_range_only_a_lone_robot_drives_as_in_a0():
 
 
 def test_the_report_calls_a5b_degenerate_with_its_numbers_and_a5_a_comparison(tmp_path):
-    exp, _ = _ablation("A0 ")
     text = (ROOT / "experiments" / "ablations.toml").read_text()
     text = text.replace("trials = 20", "trials = 3").replace("duration_s = 200000", "duration_s = 4000")
     text = text.replace("box_last_s = 20000", "box_last_s = 400")
