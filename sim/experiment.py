@@ -4,7 +4,8 @@
 Writes into DIR:
 - ``nas_<setting>.csv``: time, and per algorithm the moving-averaged median, Q1 and Q3 over
   trials (every ``CSV_EVERY``-th sample, to keep committed results small);
-- ``nas_curves.png``: the thesis-style plot, one panel per setting, one colour per algorithm;
+- ``nas_curves.png``: the thesis-style plot, one panel per setting, one colour per algorithm (a
+  dotted line where a run was continued to a longer duration);
 - ``nas_boxplots.png``: box plots of every trial's steady-state NAS, per setting and algorithm;
 - ``srla_minus_rla.png``: SRLA - RLA with its 95 % interval against the cue-to-arena ratio;
 - ``arena.png``: the arena of one run with the robots' trajectories;
@@ -258,7 +259,7 @@ def run_file(path: Path, out: Path, *, workers: int = 2, dask_scheduler: str | N
     for s, bs in zip(exp.settings, by_setting):
         _write_csv(out / f"nas_{s.slug}.csv", bs)
     try:
-        plots.nas_curves(out / "nas_curves.png", exp, by_setting)
+        plots.nas_curves(out / "nas_curves.png", exp, by_setting, history)
         plots.box_plots(out / "nas_boxplots.png", summary)
         plots.difference_plot(out / "srla_minus_rla.png", summary)
         trace_setting = next((s for s in exp.settings if SHARING in s.algos), exp.settings[0])

@@ -31,15 +31,17 @@ def _grid(n):
     return rows, cols
 
 
-def nas_curves(path: Path, exp, by_setting) -> None:
+def nas_curves(path: Path, exp, by_setting, history=None) -> None:
     """Moving-averaged median NAS with the Q1-Q3 band: one panel per setting, one colour per
-    algorithm."""
+    algorithm; history (per setting, the durations it ran to) marks where a run was continued."""
     plt = _plt()
     rows, cols = _grid(len(exp.settings))
     fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.2 * rows), squeeze=False)
     for ax in axes.ravel()[len(exp.settings):]:
         ax.axis("off")
-    for ax, s, batches in zip(axes.ravel(), exp.settings, by_setting):
+    for i, (ax, s, batches) in enumerate(zip(axes.ravel(), exp.settings, by_setting)):
+        for d in (history[i][:-1] if history is not None else []):
+            ax.axvline(d / 1000.0, color="0.5", lw=0.8, ls=":")
         for b in batches:
             t = b.sample_times_s / 1000.0
             ma = moving_average(b.nas)
