@@ -142,11 +142,15 @@ def _run_tasks(tasks: list[Task], n_keys: int, workers: int, dask_scheduler: str
     elif dask_scheduler:
         _run_dask(tasks, dask_scheduler, results, bar)
     elif workers <= 1:
+        # the robot-steps continued runs had made before, of the tasks still to come
+        prior = [0 if t.resume is None else
+                 len(t.trials) * t.setup.n_robots * t.resume.run_state.steps_done for t in tasks]
         done_before = 0
-        for task in tasks:
+        for k, task in enumerate(tasks):
             steps_per = len(task.trials) * task.setup.n_robots
+            base_k = done_before + sum(prior[k + 1:])
 
-            def cb(done, total_steps, base=done_before, steps_per=steps_per):
+            def cb(done, total_steps, base=base_k, steps_per=steps_per):
                 bar.update(base + done * steps_per)
 
             res = simulate(task.setup, list(task.trials), task.seed, engine=task.engine, progress=cb,
@@ -164,7 +168,9 @@ def _run_pool(tasks: list[Task], workers: int, results: dict, bar: ProgressBar) 
     ctx = multiprocessing.get_context("spawn")  # numba and fork do not mix reliably
     with multiprocessing.Manager() as manager:
         q = manager.Queue()
-        state: dict = {}
+        # robot-steps per task so far; a continued run starts where it stopped
+        state: dict = {(t.key, t.trials): 0 if t.resume is None else
+                       len(t.trials) * t.setup.n_robots * t.resume.run_state.steps_done for t in tasks}
         stop = threading.Event()
 
         def drain():
