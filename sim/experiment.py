@@ -403,7 +403,8 @@ def collect(exp: Experiment, by_setting, history=None) -> dict:
     cap = exp.max_duration_s if exp.max_duration_s is not None else exp.duration_s
     return {"version": RESULTS_VERSION, "experiment": exp.name, "title": exp.title,
             "file": _relative(exp.path), "trials": exp.trials, "duration_s": exp.duration_s,
-            "max_duration_s": float(cap), "seed": exp.seed, "dt_s": exp.dt_s,
+            "max_duration_s": float(cap), "extend_factor": EXTEND_FACTOR,
+            "flat_tolerance": FLAT_TOLERANCE, "seed": exp.seed, "dt_s": exp.dt_s,
             "nas_period_s": exp.nas_period_s,
             "settled_before_fraction": exp.settled_before_fraction, "settings": settings}
 
@@ -412,7 +413,7 @@ def _r(v, nd=4):
     return None if v is None else round(float(v), nd)
 
 
-def _derive_drift_and_learning(a: dict, rng: np.random.Generator) -> None:
+def _derive_drift_and_learning(a: dict, rng: np.random.Generator, tolerance: float) -> None:
     """A row's drift (last quarter - third quarter, per trial; mean over trials with its
     bootstrap 95 % interval), whether it is flat, and the median learning counts."""
     third = np.asarray(a["third_quarter_trials"], dtype=np.float64)
@@ -421,7 +422,7 @@ def _derive_drift_and_learning(a: dict, rng: np.random.Generator) -> None:
     lo, hi = bootstrap_mean_ci(d, rng)
     level = float(last.mean())
     a["drift"], a["drift_ci"], a["level"] = _r(d.mean()), [_r(lo), _r(hi)], _r(level)
-    band = FLAT_TOLERANCE * abs(level)
+    band = tolerance * abs(level)
     a["flat"] = bool(level > 0 and -band <= lo and hi <= band)
     for key, trials in (("q_updates_median", "q_updates_per_robot_trials"),
                         ("actions_median", "actions_per_robot_trials")):
@@ -456,7 +457,7 @@ def derive(data: dict) -> dict:
         by = {a["algo"]: a for a in s["algos"]}
         for a in s["algos"]:
             if v3:
-                _derive_drift_and_learning(a, drift_rng)
+                _derive_drift_and_learning(a, drift_rng, float(data["flat_tolerance"]))
             v = np.asarray(a["steady_trials"])
             q1, med, q3 = np.quantile(v, [0.25, 0.5, 0.75])
             a["steady_median"], a["steady_q1"], a["steady_q3"] = _r(med), _r(q1), _r(q3)
@@ -569,7 +570,7 @@ def render_report(summary: dict) -> str:
         n_ext = sum(len(s["durations_s"]) > 1 for s in summary["settings"])
         L += [f"Runs last {summary['duration_s']:,.0f} s unless a setting sets its own length. "
               + (f"A setting with a row that is neither settled nor flat (below) is continued to "
-                 f"{EXTEND_FACTOR:g} times its duration, all its algorithms alike, up to "
+                 f"{summary['extend_factor']:g} times its duration, all its algorithms alike, up to "
                  f"max_duration_s = {cap:,.0f} s, until no setting qualifies; settings with "
                  f"extend = false keep their length. {n_ext} of {len(summary['settings'])} "
                  "settings were extended."
@@ -587,7 +588,7 @@ def render_report(summary: dict) -> str:
           + ("*not settled*. *Drift*, for information beside that criterion: per trial, the mean "
              "NAS of the last quarter of the run minus that of the third quarter; the table gives "
              "its mean over trials with a percentile-bootstrap 95 % interval, and the row is "
-             f"*flat* when that interval lies within ±{FLAT_TOLERANCE * 100:.0f} % of the level "
+             f"*flat* when that interval lies within ±{summary['flat_tolerance'] * 100:.0f} % of the level "
              "(the mean NAS of the last quarter). A comparison is *degenerate* when the two "
              "algorithms' trials are the very same runs (every trial's NAS series equal) or no "
              "robot of one of them learned anything (median Q-table updates per robot 0): it "
@@ -619,7 +620,7 @@ def render_report(summary: dict) -> str:
             extra = ""
             if v3:
                 if not a["settled"] and a["flat"]:
-                    settled = (f"not settled (band test); drift within ±{FLAT_TOLERANCE * 100:.0f} %"
+                    settled = (f"not settled (band test); drift within ±{summary['flat_tolerance'] * 100:.0f} %"
                                + ("" if ss is None else f" (band entered at {ss:,.0f} s)"))
                 learn = ("–" if a["q_updates_median"] is None else
                          f"{a['q_updates_median']:,.1f} / {a['actions_median']:,.1f}")
@@ -764,7 +765,7 @@ def _settling_v3(summary: dict) -> list[str]:
             f"{s['name']} ({' → '.join(f'{d:,.0f}' for d in s['durations_s'])} s)" for s in extended) + ".")
     if flat:
         L.append(f"{len(flat)} row{'s are' if len(flat) != 1 else ' is'} not settled by the band test "
-                 f"but flat (drift interval within ±{FLAT_TOLERANCE * 100:.0f} % of the level): "
+                 f"but flat (drift interval within ±{summary['flat_tolerance'] * 100:.0f} % of the level): "
                  f"{names(flat)}.")
     if fixed:
         reasons = sorted({s.get("length_reason", "") for s, _ in fixed} - {""})
