@@ -50,7 +50,7 @@ else:  # pragma: no cover
 from kobot.controller.behaviours.algorithms import names as algo_names
 from kobot.controller.behaviours.algorithms import thesis_order
 from kobot.sim.experiment_config import check_experiment
-from kobot.sim.metrics import moving_average, nas_final, quarter_means, steady_state_index
+from kobot.sim.metrics import SMOOTH_SAMPLES, moving_average, nas_final, quarter_means, steady_state_index
 from kobot.sim.stats import bootstrap_diff_ci, bootstrap_mean_ci, mann_whitney_p, trend
 
 EXPERIMENT_KEYS = {"name", "title", "trials", "duration_s", "seed", "dt_s", "nas_period_s",
@@ -760,6 +760,15 @@ def _settling_v3(summary: dict) -> list[str]:
     rest = [r for r in moving if r not in fixed and r not in capped]
     extended = [s for s in summary["settings"] if len(s["durations_s"]) > 1]
     L = [f"{len(settled)} of {len(rows)} rows are settled."]
+    # the band test on a run no longer than the smoothing window is a test of a running mean
+    short = [r for r in rows
+             if r[1]["duration_s"] / float(summary["nas_period_s"]) <= SMOOTH_SAMPLES + 1e-9]
+    if short:
+        L.append(f"{len(short)} row{'s' if len(short) != 1 else ''} ran no longer than the moving "
+                 f"average's window ({SMOOTH_SAMPLES} samples = "
+                 f"{SMOOTH_SAMPLES * float(summary['nas_period_s']):,.0f} s): there the smoothed "
+                 "curve is a running mean from the start, so the band test says little about a "
+                 f"steady state: {names(short)}.")
     if extended:
         L.append("Extended: " + ", ".join(
             f"{s['name']} ({' → '.join(f'{d:,.0f}' for d in s['durations_s'])} s)" for s in extended) + ".")

@@ -96,6 +96,20 @@ def test_a_setting_at_max_duration_is_not_extended_and_the_report_says_so(tmp_pa
     assert "no setting is extended" in report
 
 
+def test_a_run_no_longer_than_the_smoothing_window_is_said_to_make_the_band_test_weak(tmp_path):
+    # 1000 samples (10 000 s, the reference scenario's length): the 1000-sample moving average
+    # is a running mean from the start, so "settled" there says little
+    exp = _experiment(tmp_path)
+    quiet = 0.4 + 0.004 * np.random.default_rng(1).standard_normal((20, 1000))
+    summary = derive(collect(exp, [[_batch(quiet, 10_000.0)]] * 4))
+    report = render_report(summary)
+    assert "4 rows ran no longer than the moving average's window (1000 samples = 10,000 s)" in report
+    # a long run gets no such sentence
+    _, _, quiet_long = _curves()
+    summary = derive(collect(exp, [[_batch(quiet_long, 200_000.0)]] * 4))
+    assert "no longer than the moving average's window" not in render_report(summary)
+
+
 # ------------------------------------------------------------------ end to end, small and fast
 EXTEND_FILE = '''[experiment]
 name = "ext"
