@@ -117,6 +117,7 @@ from kobot.protocol.client import (
     BoardIdentityError,
     LlcClient,
     RnbClient,
+    rnb_range_m,
 )
 from kobot.protocol.generated import llc_map, rnb_map
 
@@ -823,7 +824,8 @@ class RobotController:
         for k in range(N_RNB_SECTORS):
             cls = _RNB_CLASS.get(int(tel.sector_class[k]), RNB_CLASS_NONE)
             obs[OBS_RNB_CLASS + k] = cls
-            obs[OBS_RNB_RANGE_M + k] = tel.range_m[k] if cls != RNB_CLASS_NONE else math.inf
+            # a robot heard beyond ranging reach has no range (register 0): far, never touching
+            obs[OBS_RNB_RANGE_M + k] = rnb_range_m(tel.range_m[k]) if cls != RNB_CLASS_NONE else math.inf
             rid = int(tel.robot_id_seen[k])
             obs[OBS_RNB_ID + k] = rid if cls == RNB_CLASS_ROBOT and rid != _RNB_NO_ID else NO_ROBOT
 

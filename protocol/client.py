@@ -361,11 +361,23 @@ class LlcClient(BoardClient):
 
 
 # ---------------------------------------------------------------------- RnB
+#: an RnB range register at this value (protocol 2.1) means "no range measured": nothing in
+#: range, no data, or a robot heard beyond time-of-flight range. It never means touching: the
+#: firmware reports an object at the sensor face as the nearest range, 1 mm.
+RNB_RANGE_UNMEASURED_M = robot.RNB_RANGE_UNMEASURED_MM * 1e-3
+
+
+def rnb_range_m(register_m: float) -> float:
+    """An RnB range register (range_m[k], nearest_*_range_m) as a distance: ``math.inf`` when no
+    range was measured, so that a robot heard but not ranged is never taken for one touching."""
+    return math.inf if register_m <= RNB_RANGE_UNMEASURED_M else register_m
+
+
 @dataclass(frozen=True)
 class Sector:
     index: int          # 0 front, counter-clockwise
     bearing_rad: float  # 2*pi*index/8, wrapped to -pi..pi
-    range_m: float      # math.inf when nothing is seen
+    range_m: float      # math.inf when nothing is seen or no range was measured
     kind: str           # "none", "obstacle", "robot", "no_data"
     signal: int
     robot_id: int       # -1 when none
@@ -393,7 +405,7 @@ class RnbClient(BoardClient):
         for k in range(self.N_SECTORS):
             kind = rnb_map.SectorClass(tel.sector_class[k]).name.lower()
             bearing = math.atan2(math.sin(2 * math.pi * k / 8), math.cos(2 * math.pi * k / 8))
-            rng = tel.range_m[k] if kind in ("obstacle", "robot") else math.inf
+            rng = rnb_range_m(tel.range_m[k]) if kind in ("obstacle", "robot") else math.inf
             rid = tel.robot_id_seen[k]
             sectors.append(Sector(k, bearing, rng, kind, tel.signal[k], -1 if rid == robot.RNB_NO_ROBOT_ID else rid))
         return RnbReading(tel, sectors)

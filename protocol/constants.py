@@ -13,7 +13,7 @@ import tomllib
 
 ROBOT_SPEC = Path(__file__).resolve().parent / "robot.toml"
 # a constant's name ends with its unit (docs: units in names)
-UNIT_ENDINGS = ("_m", "_m_s", "_ms", "_per_rev", "_sectors", "_id", "_i2c_address")
+UNIT_ENDINGS = ("_m", "_mm", "_m_s", "_ms", "_per_rev", "_sectors", "_id", "_i2c_address")
 
 
 class ConstantsError(ValueError):

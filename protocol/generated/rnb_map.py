@@ -16,8 +16,8 @@ BOARD = "rnb"
 I2C_ADDRESS = 0x60
 MAGIC = 0x4252424B
 PROTO_MAJOR = 2
-PROTO_MINOR = 0
-LAYOUT_HASH = 0xE9E7B872
+PROTO_MINOR = 1
+LAYOUT_HASH = 0x5A54B9C9
 MAP_SIZE = 130
 BUS_HZ = 100000
 
@@ -80,9 +80,9 @@ class Identity(BlockCodec):
     Block 'identity' (identity) at 0x08, 16 bytes, CRC-16 block check in the last two bytes."""
 
     magic: int = 1112687179
-    layout_hash: int = 3924277362
+    layout_hash: int = 1515502025
     proto_major: int = 2
-    proto_minor: int = 0
+    proto_minor: int = 1
     fw_major: int = 0
     fw_minor: int = 0
     fw_patch: int = 0

@@ -20,6 +20,10 @@
 #define KOBOT_RNB_SECTORS 8u
 /* the robot ID that marks 'no robot' in the RnB registers; never a robot's own ID (protocol/rnb.toml (robot_id, robot_id_seen)) */
 #define KOBOT_RNB_NO_ROBOT_ID 255u
+/* raw value of the RnB range registers (range, nearest_robot_range, nearest_obstacle_range) that means no range measured: nothing in range, no data, or a robot heard beyond time-of-flight range; never an object at 0 mm (protocol/rnb.toml (range): the register's reset value, 0) */
+#define KOBOT_RNB_RANGE_UNMEASURED_MM 0u
+/* the smallest range the RnB range registers report: an object at the sensor face (VL6180X range 0 or range underflow) reads this, so that the unmeasured value is never also touching (protocol/rnb.toml (range); the VL6180X reports whole millimetres (RESULT__RANGE_VAL)) */
+#define KOBOT_RNB_RANGE_NEAREST_MM 1u
 /* 7-bit I2C address of the INA219 battery monitor on the Pi's bus (A0 strapped high; 0x40 is the PCA9685's) (the Kobot-T power board) */
 #define KOBOT_INA219_I2C_ADDRESS 0x41u
 /* 7-bit I2C address of the PCA9685 servo controller (gripper) on the Pi's bus (its default, all address pins low) (PCA9685 datasheet, section 7.1 (1 A5 A4 A3 A2 A1 A0, all low)) */

@@ -102,9 +102,14 @@ int16_t rnb_bearing_mrad(uint16_t bearing_cdeg)
     return (int16_t)((num + (num >= 0 ? 50000 : -50000)) / 100000);
 }
 
+/* 0 on the wire is "no range measured" (nothing, no data, a robot heard beyond range), so it
+ * must never also mean "touching": an object at the sensor face (range 0, or an underflow) reads
+ * as the smallest range, 1 mm. */
 static uint16_t range_register(uint16_t range_mm)
 {
-    return range_mm == RNB_RANGE_NONE ? 0u : range_mm;
+    if (range_mm == RNB_RANGE_NONE)
+        return KOBOT_RNB_RANGE_UNMEASURED_MM;
+    return range_mm < KOBOT_RNB_RANGE_NEAREST_MM ? KOBOT_RNB_RANGE_NEAREST_MM : range_mm;
 }
 
 void rnb_app_scan_done(rnb_app_t *app, uint32_t now_us)

@@ -44,6 +44,7 @@ void rnb_sectors_heard(rnb_sectors_t *s, uint8_t k, uint8_t id, uint8_t own_id, 
     s->heard_id[k] = id;
     s->heard_valid[k] = 1;
     s->heard_ms[k] = now_ms;
+    s->ranged_since_heard[k] = 0;
 }
 
 static uint16_t raw_range(const rnb_tof_sample_t *t, uint16_t max_range_mm)
@@ -130,10 +131,20 @@ void rnb_sectors_update(rnb_sectors_t *s, const rnb_tof_sample_t samples[RNB_N_S
         }
         if (s->heard_valid[k] && now_ms - s->heard_ms[k] > s->cfg.robot_hold_ms)
             s->heard_valid[k] = 0;
+        /* Held, ranged after its last burst, and out of the sensor's sight now: the robot has
+         * left. The hold stays armed, so it is a robot again if the sensor finds it once more
+         * within the hold time (a dropout longer than the median rides out), not an obstacle. */
+        int robot_left = 0;
+        if (s->heard_valid[k]) {
+            if (range != RNB_RANGE_NONE)
+                s->ranged_since_heard[k] = 1;
+            else
+                robot_left = s->ranged_since_heard[k];
+        }
         o->range_mm = range;
         o->strength = (!no_data && range != RNB_RANGE_NONE) ? samples[k].return_rate : 0;
         o->robot_id = RNB_ROBOT_ID_NONE;
-        if (s->heard_valid[k]) {
+        if (s->heard_valid[k] && !robot_left) {
             o->cls = RNB_CLASS_ROBOT;
             o->robot_id = s->heard_id[k];
         } else if (no_data) {

@@ -11,8 +11,12 @@
  *
  * Classification: a sector whose receiver decoded a valid burst from another robot within the
  * last robot_hold_ms is ROBOT (with the time-of-flight range when the sensor sees it, else
- * "beyond range", which the legacy window shows as 7 + 128); else a sector whose sensor is out
+ * "beyond range", which the legacy window shows as 128); else a sector whose sensor is out
  * of service is NO_DATA; else OBSTACLE when the filtered range is below max_range_mm; else NONE.
+ * The hold bridges lost bursts of a robot that is still there; it does not outlive the robot: a
+ * held robot the time-of-flight sensor was ranging and has lost since its last burst has left
+ * (the sector is NONE, or NO_DATA), and is a robot again at its next burst, beyond range or
+ * ranged. A robot heard beyond range and never ranged since stays held, burst gaps and all.
  *
  * Legacy level, as the KOVAN lab's Kobot ROS package reads it (github cemoke/kobot,
  * range_n_bearing.py and the behaviours on it): 0 = nothing in range, 1..7 growing as the object
@@ -83,6 +87,7 @@ typedef struct {
     uint8_t heard_id[RNB_N_SECTORS];
     uint8_t heard_valid[RNB_N_SECTORS];
     uint32_t heard_ms[RNB_N_SECTORS];
+    uint8_t ranged_since_heard[RNB_N_SECTORS]; /* the ToF saw the heard robot after its burst */
     rnb_sector_out_t out[RNB_N_SECTORS];
     rnb_nearest_t nearest_robot;
     rnb_nearest_t nearest_obstacle;

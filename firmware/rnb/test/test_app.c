@@ -99,6 +99,43 @@ static void a_robot_that_sends_its_id_is_told_from_an_obstacle(void)
     CHECK_EQ(t.nearest_robot_id, RNB_ROBOT_ID_NONE);
 }
 
+/* On the wire, range 0 means "no range measured" and nothing else: an object at the sensor
+ * face reads 1 mm (the old core published 0, so touching and "a robot heard beyond range" were
+ * the same number), and a robot that leaves is not published at range 0 while its hold runs. */
+static void range_zero_only_ever_means_no_range_measured(void)
+{
+    rnb_sim_init(w, 0, 17);
+    write_config(3, 200, 25);
+    rnb_sim_set_target(w, 1, 1, 0); /* a wall against sector 1's window */
+    rnb_sim_set_target(w, 0, 1, 60); /* another robot ahead */
+    for (int i = 0; i < 4; i++) {
+        rnb_sim_hear(w, 0, 42, 0);
+        rnb_sim_run_us(w, 128000);
+    }
+    rnb_telemetry_t t = read_telemetry();
+    CHECK_EQ(t.sector_class[1], RNB_SECTOR_CLASS_OBSTACLE);
+    CHECK_EQ(t.range[1], KOBOT_RNB_RANGE_NEAREST_MM);
+    CHECK_EQ(t.nearest_obstacle_range, KOBOT_RNB_RANGE_NEAREST_MM);
+    uint8_t b;
+    rnb_sim_master_read(w, 3, &b, 1); /* register 3 holds sector 1 */
+    CHECK_EQ(b, RNB_LEGACY_TOUCHING);
+    CHECK_EQ(t.sector_class[0], RNB_SECTOR_CLASS_ROBOT);
+    CHECK_EQ(t.range[0], 60);
+    /* The robot drives off: no more bursts, and the sensor loses it. Read every 20 ms, as a
+     * controller would, through what would have been the rest of the hold time. */
+    rnb_sim_set_target(w, 0, 0, 0);
+    for (int i = 0; i < 30; i++) {
+        rnb_sim_run_us(w, 20000);
+        t = read_telemetry();
+        /* nothing here is beyond range, so an object without a range is no object */
+        for (uint8_t k = 0; k < 8; k++)
+            CHECK(t.range[k] != 0 || t.sector_class[k] == RNB_SECTOR_CLASS_NONE);
+        CHECK(t.nearest_robot_id == RNB_ROBOT_ID_NONE || t.nearest_robot_range != 0);
+    }
+    CHECK_EQ(t.sector_class[0], RNB_SECTOR_CLASS_NONE);
+    CHECK_EQ(t.nearest_robot_id, RNB_ROBOT_ID_NONE);
+}
+
 static void the_robot_emits_its_id_and_never_hears_itself(void)
 {
     rnb_sim_init(w, 0, 13);
@@ -187,6 +224,7 @@ void test_app_suite(void)
     the_identity_is_readable_before_the_first_scan();
     every_scan_is_published_as_one_snapshot();
     a_robot_that_sends_its_id_is_told_from_an_obstacle();
+    range_zero_only_ever_means_no_range_measured();
     the_robot_emits_its_id_and_never_hears_itself();
     emission_is_switched_off_by_command_and_back_on_by_the_heartbeat();
     a_dead_sensor_shows_in_status_and_its_sector_reads_no_data();

@@ -198,6 +198,68 @@ static void a_heard_robot_is_a_robot_until_the_hold_time_passes(void)
     CHECK_EQ(s.out[2].cls, RNB_CLASS_OBSTACLE);
 }
 
+/* A robot drives away from a ranged position: once the sensor has lost it, the hold must not
+ * keep it in the sector (the old core reported it "robot, no range" for the rest of the hold,
+ * which the wire carried as range 0). Heard again beyond range, it is a robot again and the
+ * hold bridges the gaps between its bursts. */
+static void a_robot_that_drives_out_of_reach_is_not_held_in_the_sector(void)
+{
+    rnb_sectors_t s;
+    rnb_sectors_init(&s, &cfg);
+    uint32_t t = 0;
+    rnb_sectors_heard(&s, 0, 21, 1, t);
+    for (uint8_t mm = 150; mm < 200; mm += 10, t += 40)
+        refresh(&s, 0, target(mm), t);
+    CHECK_EQ(s.out[0].cls, RNB_CLASS_ROBOT);
+    CHECK_EQ(s.nearest_robot.sector, 0);
+    /* Out of reach: two empty samples win the median of three. Still within the hold time. */
+    refresh(&s, 0, nothing, t);
+    t += 40;
+    refresh(&s, 0, nothing, t);
+    CHECK(t < RNB_DEFAULT_ROBOT_HOLD_MS);
+    CHECK_EQ(s.out[0].cls, RNB_CLASS_NONE);
+    CHECK_EQ(s.out[0].range_mm, RNB_RANGE_NONE);
+    CHECK_EQ(s.out[0].robot_id, RNB_ROBOT_ID_NONE);
+    CHECK_EQ(s.nearest_robot.sector, RNB_SECTOR_NONE);
+    uint8_t w[8];
+    rnb_legacy_window(&s, w);
+    CHECK_EQ(w[4], RNB_LEGACY_NOTHING); /* register 4 holds the front sector */
+
+    /* Its next burst, from beyond time-of-flight range: a robot, range unknown, held across the
+     * 240 ms a burst may take to come again. */
+    t += 40;
+    rnb_sectors_heard(&s, 0, 21, 1, t);
+    uint32_t heard = t;
+    for (; t <= heard + RNB_DEFAULT_ROBOT_HOLD_MS; t += 40) {
+        refresh(&s, 0, nothing, t);
+        CHECK_EQ(s.out[0].cls, RNB_CLASS_ROBOT);
+        CHECK_EQ(s.out[0].range_mm, RNB_RANGE_NONE);
+        CHECK_EQ(s.nearest_robot.range_mm, RNB_RANGE_NONE);
+    }
+    refresh(&s, 0, nothing, t);
+    CHECK_EQ(s.out[0].cls, RNB_CLASS_NONE);
+}
+
+/* Without a median (window 1) a single lost return of a held robot reaches the output: the
+ * sector is empty for that scan, and the robot is a robot again when the sensor finds it, never
+ * an obstacle in between. */
+static void a_held_robot_lost_for_one_scan_comes_back_as_a_robot(void)
+{
+    rnb_sectors_t s;
+    rnb_sectors_config_t c1 = cfg;
+    c1.median_window = 1;
+    rnb_sectors_init(&s, &c1);
+    rnb_sectors_heard(&s, 3, 9, 1, 0);
+    refresh(&s, 3, target(90), 10);
+    CHECK_EQ(s.out[3].cls, RNB_CLASS_ROBOT);
+    refresh(&s, 3, nothing, 50);
+    CHECK_EQ(s.out[3].cls, RNB_CLASS_NONE);
+    refresh(&s, 3, target(92), 90);
+    CHECK_EQ(s.out[3].cls, RNB_CLASS_ROBOT);
+    CHECK_EQ(s.out[3].robot_id, 9);
+    CHECK_EQ(s.out[3].range_mm, 92);
+}
+
 static void a_sector_without_a_sensor_reads_no_data(void)
 {
     rnb_sectors_t s;
@@ -268,6 +330,8 @@ void test_sectors_suite(void)
     a_longer_median_window_rides_out_longer_bursts_of_glints();
     touching_reads_as_zero_and_beyond_max_range_as_nothing();
     a_heard_robot_is_a_robot_until_the_hold_time_passes();
+    a_robot_that_drives_out_of_reach_is_not_held_in_the_sector();
+    a_held_robot_lost_for_one_scan_comes_back_as_a_robot();
     a_sector_without_a_sensor_reads_no_data();
     nearest_robot_and_obstacle_carry_their_bearing();
 }
