@@ -139,7 +139,9 @@ def register(subparsers) -> None:
                      metavar="M",
                      help="printed side of the landmarks' ArUco markers, m (default 0.10)")
     cam.add_argument("--landmark-ids", type=_int_list, default=None, metavar="ID,ID,...",
-                     help="ArUco IDs of the landmarks, in landmark order (default 0..n-1)")
+                     help="ArUco IDs of the landmarks, in landmark order (default 0..n-1); with "
+                          "--emulate, "
+                          "the IDs the emulated arena's markers carry (one per landmark, 6)")
     cam.add_argument("--camera-range-m", type=_positive(float, "a distance", "m"), default=0.5,
                      metavar="M",
                      help="markers farther than this are ignored (default 0.5, the lab's)")
@@ -247,6 +249,10 @@ def run_emulate(args) -> int:
             if folder:
                 argtypes.check_writable_dir(folder, option)
         world = emulator_world_config(args.arena[0], args.arena[1], args.cue_radius)
+        if args.landmark_ids is not None:  # the IDs printed on the emulated arena's markers
+            world = emulator_world_config(args.arena[0], args.arena[1], args.cue_radius,
+                                          landmark_ids=_emulated_landmark_ids(
+                                              args.landmark_ids, world.n_landmarks))
         params = _behaviour_params(args, world.n_landmarks)
         faults = None
         if args.faults:
@@ -293,6 +299,18 @@ def run_emulate(args) -> int:
         print(f"kobot: robot {robot_id}: the learning state could not be saved in "
               f"{args.state_dir}", file=sys.stderr)
     return EXIT_BOARD_FAILURE if result.failed_robots or result.unsaved_robots else 0
+
+
+def _emulated_landmark_ids(ids: tuple[int, ...], n_landmarks: int) -> tuple[int, ...]:
+    """--landmark-ids for an emulated run: one distinct, non-negative ArUco ID per landmark of
+    the emulated arena, in landmark order (the markers carry them, the controllers look for
+    them)."""
+    text = ",".join(str(i) for i in ids)
+    if len(ids) != n_landmarks or len(set(ids)) != len(ids) or min(ids, default=-1) < 0:
+        raise UsageError(f"--landmark-ids {text or '(empty)'}: the emulated arena has "
+                         f"{n_landmarks} landmarks; give {n_landmarks} distinct ArUco IDs >= 0 in "
+                         f"landmark order, or leave it out for 0..{n_landmarks - 1}")
+    return tuple(ids)
 
 
 def _floor_file(args, cfg) -> Path | None:

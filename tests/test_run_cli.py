@@ -38,6 +38,40 @@ def test_emulated_run_without_json_prints_nas_over_time(capsys):
     assert "mean NAS over the last 10 %" in out
 
 
+LANDMARK_IDS = (10, 11, 12, 13, 14, 15)
+
+
+def test_emulated_run_puts_the_given_landmark_ids_on_the_arenas_markers(monkeypatch, capsys):
+    from kobot.emulator import emulated_run
+
+    seen = {}
+
+    def capture(algo, n_robots, world, **kw):
+        seen["world"] = world
+        return real(algo, n_robots, world=world, **kw)
+
+    real = emulated_run.run_emulated
+    monkeypatch.setattr(emulated_run, "run_emulated", capture)
+    assert cli.main(["run", "--emulate", "--robots", "1", "--algo", "rla", "--duration", "10",
+                     "--landmark-ids", ",".join(map(str, LANDMARK_IDS)), "--json"]) == 0
+    assert tuple(lm.aruco_id for lm in seen["world"].landmark_list()) == LANDMARK_IDS
+
+
+def test_emulated_rla_finds_landmarks_that_carry_the_given_ids(tmp_path, capsys):
+    """The controllers look for the IDs the markers carry: landmarks are seen and learnt on."""
+    logs = tmp_path / "logs"
+    assert cli.main(["run", "--emulate", "--robots", "2", "--algo", "rla", "--duration", "120",
+                     "--seed", "2", "--landmark-ids", ",".join(map(str, LANDMARK_IDS)),
+                     "--log-dir", str(logs), "--json"]) == 0
+    seen = set()
+    for f in logs.iterdir():
+        for line in f.read_text().splitlines():
+            rec = json.loads(line)
+            if rec["ok"] and rec["landmark"] >= 0:
+                seen.add(rec["landmark"])
+    assert seen  # landmark indices 0..5, found by their IDs 10..15
+
+
 @pytest.mark.parametrize("argv, message", [
     (["--arena", "1.4by2.8"], "WIDTHxHEIGHT"),
     (["--cue-radius", "-1"], "> 0"),
