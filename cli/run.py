@@ -139,9 +139,8 @@ def register(subparsers) -> None:
                      metavar="M",
                      help="printed side of the landmarks' ArUco markers, m (default 0.10)")
     cam.add_argument("--landmark-ids", type=_int_list, default=None, metavar="ID,ID,...",
-                     help="ArUco IDs of the landmarks, in landmark order (default 0..n-1); with "
-                          "--emulate, "
-                          "the IDs the emulated arena's markers carry (one per landmark, 6)")
+                     help="ArUco IDs of the landmarks, in landmark order (default 0..n-1); "
+                          "with --emulate, the IDs the emulated arena's markers carry (6)")
     cam.add_argument("--camera-range-m", type=_positive(float, "a distance", "m"), default=0.5,
                      metavar="M",
                      help="markers farther than this are ignored (default 0.5, the lab's)")
