@@ -7,6 +7,7 @@ so the conversion logic exists once.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import ClassVar
@@ -90,45 +91,81 @@ class BlockCodec:
         return plan
 
     @classmethod
+    def _codec(cls):
+        """The class's decoder (raw tuple -> block) and encoder (block -> raw list), built once
+        from its FIELDS as straight-line code, the way dataclasses builds __init__: a block is
+        read or written several times per control cycle, and a loop over the field table with
+        per-field calls cost more than the bus transaction itself. Same values, same checks and
+        the same errors as FieldSpec.to_si / FieldSpec.to_raw (which the encoder falls back to
+        for anything but an in-range plain integer)."""
+        codec = cls.__dict__.get("_CODEC")
+        if codec is not None:
+            return codec
+        ns = {"cls": cls, "NAME": cls.NAME, "_tuple": tuple, "_len": len, "_int": int,
+              "_ValueError": ValueError}
+        args, enc = [], ["def encode(block):", "    out = []", "    append = out.append"]
+        for k, (attr, i0, n, scale, f) in enumerate(cls._plan()):
+            ns[f"S{k}"], ns[f"F{k}"] = scale, f
+            if n == 1:
+                args.append(f"r[{i0}]" if scale is None else f"r[{i0}] * S{k}")
+            elif scale is None:
+                args.append(f"r[{i0}:{i0 + n}]")
+            else:
+                args.append("(" + "".join(f"r[{i0 + j}] * S{k}, " for j in range(n)) + ")")
+            fast = f.kind == "int" and not f.converts
+            cond = ["type(v) is _int"]
+            if f.min is not None:
+                ns[f"LO{k}"] = f.min
+                cond.append(f"v >= LO{k}")
+            if f.max is not None:
+                ns[f"HI{k}"] = f.max
+                cond.append(f"v <= HI{k}")
+            one = (f"append(v if {' and '.join(cond)} else F{k}.to_raw(v, NAME))" if fast
+                   else f"append(F{k}.to_raw(v, NAME))")
+            if n == 1:
+                enc += [f"    v = block.{attr}", f"    {one}"]
+            else:
+                enc += [f"    values = _tuple(block.{attr})",
+                        f"    if _len(values) != {n}:",
+                        f"        raise _ValueError(f\"{{NAME}}.{attr}: expected {n} values, got "
+                        f"{{_len(values)}}\")",
+                        "    for v in values:", f"        {one}"]
+        enc.append("    return out")
+        attrs = [row[0] for row in cls._plan()]
+        if [f.name for f in dataclasses.fields(cls)] != attrs:  # not in wire order: by name
+            args = [f"{a}={e}" for a, e in zip(attrs, args)]
+        src = "def decode(r):\n    return cls(" + ", ".join(args) + ")\n" + "\n".join(enc) + "\n"
+        exec(compile(src, f"<{cls.__module__}.{cls.__qualname__} codec>", "exec"), ns)
+        codec = (ns["decode"], ns["encode"])
+        cls._CODEC = codec
+        return codec
+
+    @classmethod
     def from_bytes(cls, data: bytes | bytearray, check_crc: bool = True):
         data = bytes(data)
         if len(data) != cls.SIZE:
             raise ValueError(f"{cls.NAME}: expected {cls.SIZE} bytes, got {len(data)}")
         if cls.HAS_CRC and check_crc:
-            want = block_crc(cls.ADDRESS, cls.OFFSET, data[:-2])
-            got = int.from_bytes(data[-2:], "big")
-            if got != want:
-                raise CrcError(f"{cls.NAME}: block check 0x{got:04X} does not match its bytes "
-                               f"(expected 0x{want:04X})")
-        raw = cls.FORMAT.unpack(data)
-        kwargs = {}
-        for attr, i0, n, scale, _f in cls._plan():
-            if n == 1:
-                v = raw[i0]
-                kwargs[attr] = v * scale if scale is not None else v
-            else:
-                seg = raw[i0:i0 + n]
-                kwargs[attr] = tuple(v * scale for v in seg) if scale is not None else seg
-        return cls(**kwargs)
+            check_block(cls, data)
+        return cls._codec()[0](cls.FORMAT.unpack(data))
 
     def to_raw(self) -> list:
         """Raw values of every register in wire order, range-checked (ValueError names the field)."""
-        out = []
-        name = self.NAME
-        for attr, _i0, n, _scale, f in self._plan():
-            value = getattr(self, attr)
-            if n == 1:
-                out.append(f.to_raw(value, name))
-                continue
-            values = tuple(value)
-            if len(values) != n:
-                raise ValueError(f"{name}.{attr}: expected {n} values, got {len(values)}")
-            out.extend(f.to_raw(v, name) for v in values)
-        return out
+        return self._codec()[1](self)
 
     def to_bytes(self) -> bytes:
-        raw = self.to_raw()
+        raw = self._codec()[1](self)
         if self.HAS_CRC:
             body = self.FORMAT.pack(*raw, b"\0\0")[:-2]
             return body + block_crc(self.ADDRESS, self.OFFSET, body).to_bytes(2, "big")
         return self.FORMAT.pack(*raw)
+
+
+def check_block(cls: type[BlockCodec], data: bytes) -> None:
+    """Raises :class:`CrcError` unless ``data`` (one whole block of ``cls``, as read) carries
+    its valid block check."""
+    want = block_crc(cls.ADDRESS, cls.OFFSET, data[:-2])
+    got = int.from_bytes(data[-2:], "big")
+    if got != want:
+        raise CrcError(f"{cls.NAME}: block check 0x{got:04X} does not match its bytes "
+                       f"(expected 0x{want:04X})")

@@ -24,7 +24,7 @@ import math
 import time
 from dataclasses import dataclass, field, replace
 
-from .blocks import BlockCodec, CrcError
+from .blocks import BlockCodec, CrcError, check_block
 from .generated import llc_map, rnb_map, robot
 from .transport import Transport
 
@@ -206,8 +206,10 @@ class BoardClient:
             if verify:
                 self._limit_to_deadline()  # the read-back shares the budget too
                 back = self.transport.write_read(self.address, bytes([cls.OFFSET]), cls.SIZE)
-                got = cls.from_bytes(back)
-                if got.to_bytes() != payload:
+                if back != payload:  # bytes for bytes: the board holds exactly what was sent
+                    if len(back) != cls.SIZE:
+                        raise ValueError(f"{cls.NAME}: expected {cls.SIZE} bytes, got {len(back)}")
+                    check_block(cls, back)  # a corrupt read-back is a CRC error, not a mismatch
                     raise _VerifyMismatch(f"block {cls.NAME!r} read back differently "
                                           f"({back.hex()} vs {payload.hex()})")
         self._retry(f"write of block {cls.NAME!r}", op)

@@ -14,7 +14,9 @@
 from __future__ import annotations
 
 import binascii
+import struct
 import zlib
+from array import array
 
 BLOCK_CRC_POLY = 0xA2EB
 BLOCK_CRC_INIT = 0xFFFF
@@ -53,12 +55,35 @@ def crc8(data: bytes | bytearray | memoryview, crc: int = 0) -> int:
     return crc
 
 
+# Two bytes per step: the register is 16 bits wide, so one step over a big-endian word w is
+# crc = T[crc ^ w] with T[x] = the byte table applied to x's high, then its low byte. Built at
+# the first check (65 536 entries, 128 KB; a few ms here), not at import.
+_CRC16_WORDS: array | None = None
+_WORD_STRUCTS: dict[int, struct.Struct] = {}
+
+
+def _word_table() -> array:
+    global _CRC16_WORDS
+    if _CRC16_WORDS is None:
+        t8 = _CRC16_BLOCK
+        _CRC16_WORDS = array("H", [((t8[hi] << 8) & 0xFFFF) ^ t8[(t8[hi] >> 8) ^ lo]
+                                   for hi in range(256) for lo in range(256)])
+    return _CRC16_WORDS
+
+
 def crc16_block(data: bytes | bytearray | memoryview, crc: int = BLOCK_CRC_INIT) -> int:
     """The block check's CRC-16 (poly 0xA2EB, init 0xFFFF, MSB first, no final xor).
     crc16_block(b"123456789") == 0x9DB1."""
-    table = _CRC16_BLOCK
-    for b in bytes(data):
-        crc = ((crc << 8) & 0xFFFF) ^ table[(crc >> 8) ^ b]
+    data = bytes(data)
+    n = len(data)
+    words = _WORD_STRUCTS.get(n)
+    if words is None:
+        words = _WORD_STRUCTS[n] = struct.Struct(f">{n >> 1}H")
+    table = _CRC16_WORDS or _word_table()
+    for w in words.unpack_from(data):
+        crc = table[crc ^ w]
+    if n & 1:
+        crc = ((crc << 8) & 0xFFFF) ^ _CRC16_BLOCK[(crc >> 8) ^ data[-1]]
     return crc
 
 
@@ -66,7 +91,9 @@ def block_crc(address: int, offset: int, body: bytes | bytearray | memoryview) -
     """The check of one block: CRC-16 over (7-bit I2C address, register offset, the block's bytes
     before its CRC). Covering the address and the offset means a block read from the wrong board,
     or written at a pointer that a bit error moved, never checks out."""
-    return crc16_block(bytes([address & 0x7F, offset & 0xFF]) + bytes(body))
+    table = _CRC16_WORDS or _word_table()
+    # the (address, offset) prefix is one word, taken from the initial value
+    return crc16_block(body, table[BLOCK_CRC_INIT ^ ((address & 0x7F) << 8 | (offset & 0xFF))])
 
 
 def seal(address: int, offset: int, body: bytes | bytearray | memoryview) -> bytes:

@@ -100,3 +100,29 @@ def test_defaults_are_the_spec_reset_values():
     assert llc_map.Config().command_timeout_s == pytest.approx(0.5)
     assert rnb_map.Config().max_range_m == pytest.approx(0.2)
     assert llc_map.Config().to_bytes() == llc_map.Config.from_bytes(llc_map.Config().to_bytes()).to_bytes()
+
+
+def test_out_of_range_fractional_and_miscounted_values_are_refused_naming_the_field():
+    with pytest.raises(ValueError, match=r"command\.wheel_speed_setpoint_m_s = 0\.2 m/s is outside "
+                                         r"its range \[-0\.15, 0\.15\] m/s"):
+        llc_map.Command(wheel_speed_setpoint_m_s=(0.2, 0.0)).to_bytes()
+    with pytest.raises(ValueError, match=r"command\.control_mode = 9 is outside its range \[0, 4\]"):
+        llc_map.Command(control_mode=9).to_bytes()
+    with pytest.raises(ValueError, match=r"command\.move_seq: 1\.5 must be a whole number"):
+        llc_map.Command(move_seq=1.5).to_bytes()
+    with pytest.raises(ValueError, match=r"command\.move_target_counts: expected 2 values, got 3"):
+        llc_map.Command(move_target_counts=(1, 2, 3)).to_bytes()
+    # a whole float and an int-like enum are taken as the integers they are
+    assert llc_map.Command(move_seq=3.0, control_mode=llc_map.ControlMode.VELOCITY).to_raw()[-2:] == [
+        int(llc_map.ControlMode.VELOCITY), 3]
+
+
+def test_a_read_block_holds_the_wire_values_times_their_scale():
+    """Decoded against struct directly: every register's raw value, scaled by the spec."""
+    raw = list(range(1, 1 + len(rnb_map.Telemetry.FORMAT.unpack(bytes(rnb_map.Telemetry.SIZE))) - 1))
+    body = rnb_map.Telemetry.FORMAT.pack(*raw, b"\0\0")[:-2]
+    tel = rnb_map.Telemetry.from_bytes(seal(rnb_map.I2C_ADDRESS, rnb_map.Telemetry.OFFSET, body))
+    assert tel.seq == 1 and tel.uptime_s == pytest.approx(0.002) and tel.status == 3
+    assert tel.range_m == pytest.approx(tuple(0.001 * v for v in raw[5:13]))
+    assert tel.sector_class == tuple(raw[13:21])
+    assert tel.nearest_robot_id == raw[-2]

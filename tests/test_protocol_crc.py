@@ -3,6 +3,8 @@ implementation (crcmod) where one exists."""
 
 import crcmod
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from kobot.protocol.crc import (
     BLOCK_CRC_INIT,
@@ -46,6 +48,16 @@ def test_the_check_covers_address_offset_and_bytes():
     assert sealed[-2:] == reference(b"\x14\x10" + body).to_bytes(2, "big")  # big-endian
     assert check_ok(0x14, 0x10, sealed)
     assert not check_ok(0x60, 0x10, sealed) and not check_ok(0x14, 0x11, sealed)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.binary(max_size=80), st.integers(0, 0x7F), st.integers(0, 0xFF))
+def test_the_block_check_agrees_with_crcmod_for_any_length_board_and_offset(body, address, offset):
+    """Two bytes per table step, an odd byte last, the (address, offset) word folded into the
+    initial value: all of it checked against crcmod's bitwise definition."""
+    reference = crcmod.mkCrcFun(0x1A2EB, initCrc=0xFFFF, rev=False, xorOut=0)
+    assert crc16_block(body) == reference(body)
+    assert block_crc(address, offset, body) == reference(bytes([address, offset]) + body)
 
 
 @pytest.mark.parametrize("size", [16, 22, 44, 64])
