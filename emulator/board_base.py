@@ -64,7 +64,7 @@ class EmulatedBoard:
         if n > len(self._buf):
             self._buf = ctypes.create_string_buffer(n)
         self._lib.kb_tx_many(self._h, self.index, self.BOARD, self._buf, n)
-        return self._buf.raw[:n]
+        return ctypes.string_at(self._buf, n)
 
     def device_write(self, offset, data):
         data = bytes(data)

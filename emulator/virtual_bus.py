@@ -166,9 +166,12 @@ class VirtualBus:
         slave = self.devices.get(address)
         if slave is None or getattr(slave, "answering", True) is False:
             raise _nak(address)
-        if self.faults.roll("nak", self.faults.nak_rate):
+        faults = self.faults
+        # a rate of 0 draws nothing from the fault generator: skipping the call changes nothing
+        if faults.nak_rate > 0 and faults.roll("nak", faults.nak_rate):
             raise _nak(address)
-        self.faults.stretch(address)
+        if faults.delay_rate > 0:
+            faults.stretch(address)
         return slave
 
     # ------------------------------------------------------------------ the core
@@ -207,31 +210,35 @@ class VirtualBus:
             if msg.flags & I2C_M_RD:  # i2c-bcm2835: "only one read message supported, has to be last"
                 raise OSError(errno.EOPNOTSUPP, os.strerror(errno.EOPNOTSUPP)
                               + " (i2c-bcm2835 takes a read only as the last message)")
+        faults = self.faults
         with self._lock:
-            current = None
+            addr = slave = None
             for msg in i2c_msgs:
-                addr = msg.addr
-                if current is not None and addr != current[0]:
-                    current[1].stop()
-                    current = None
-                slave = self._slave(addr) if current is None else current[1]
-                if current is None:
+                if slave is not None and msg.addr != addr:
+                    slave.stop()
+                    slave = None
+                if slave is None:
+                    addr = msg.addr
+                    slave = self._slave(addr)
                     self.transactions += 1
-                current = (addr, slave)
+                n = msg.len
                 if msg.flags & I2C_M_RD:
                     slave.start_read()
-                    data = bytearray(_tx_all(slave, msg.len))
-                    self.faults.flip(data)
-                    ctypes.memmove(msg.buf, bytes(data), msg.len)
+                    data = _tx_all(slave, n)
+                    if faults.bit_flip_rate > 0:  # at 0, flip draws nothing: skip the copy
+                        data = bytearray(data)
+                        faults.flip(data)
+                        data = bytes(data)
+                    ctypes.memmove(msg.buf, data, n)
                 else:
-                    payload = ctypes.string_at(msg.buf, msg.len)
-                    if len(payload) > 1 and self.faults.roll("drop_write",
-                                                             self.faults.drop_write_rate):
+                    payload = ctypes.string_at(msg.buf, n)
+                    if n > 1 and faults.drop_write_rate > 0 and faults.roll(
+                            "drop_write", faults.drop_write_rate):
                         payload = payload[:1]
                     slave.start_write()
                     _rx_all(slave, payload)
-            if current is not None:
-                current[1].stop()
+            if slave is not None:
+                slave.stop()
 
     # ------------------------------------------------------------------ smbus2 API
     # Each method is the SMBus transaction Linux's i2c core emulates on a plain I2C adapter

@@ -21,6 +21,7 @@ Implementations:
 
 from __future__ import annotations
 
+import ctypes
 import errno
 import os
 import threading
@@ -39,6 +40,9 @@ def _nak(address: int) -> OSError:
     return OSError(errno.EREMOTEIO, f"{os.strerror(errno.EREMOTEIO)}: no ACK from 0x{address:02X}")
 
 
+_MAX_MESSAGE_PAIRS = 64
+
+
 class SMBusTransport:
     """A Linux I2C bus through smbus2. ``bus`` is a bus number (``1`` on a Pi) or an object with
     smbus2's ``i2c_rdwr`` (``smbus2.SMBus`` or the emulator's virtual bus)."""
@@ -47,6 +51,11 @@ class SMBusTransport:
         from smbus2 import SMBus, i2c_msg  # the `pi` extra
 
         self._i2c_msg = i2c_msg
+        # The (pointer write, read) message pairs already made: a controller reads the same few
+        # blocks every cycle, and making two ctypes messages per read cost as much as the
+        # transfer. The lock keeps a pair's read buffer to one transaction at a time.
+        self._pairs: dict[tuple[int, bytes, int], tuple] = {}
+        self._pairs_lock = threading.Lock()
         self._owns = isinstance(bus, int)
         self._bus_number = bus if self._owns else None
         self.bus = SMBus(bus) if self._owns else bus
@@ -70,10 +79,16 @@ class SMBusTransport:
         self.reconnects += 1
 
     def write_read(self, address: int, data: bytes, read_len: int) -> bytes:
-        msg_w = self._i2c_msg.write(address, bytes(data))
-        msg_r = self._i2c_msg.read(address, read_len)
-        self.bus.i2c_rdwr(msg_w, msg_r)
-        return bytes(msg_r)
+        key = (address, bytes(data), read_len)
+        with self._pairs_lock:
+            pair = self._pairs.get(key)
+            if pair is None:
+                if len(self._pairs) >= _MAX_MESSAGE_PAIRS:
+                    self._pairs.clear()
+                pair = self._pairs[key] = (self._i2c_msg.write(address, key[1]),
+                                           self._i2c_msg.read(address, read_len))
+            self.bus.i2c_rdwr(*pair)
+            return ctypes.string_at(pair[1].buf, read_len)
 
     def write(self, address: int, data: bytes) -> None:
         self.bus.i2c_rdwr(self._i2c_msg.write(address, bytes(data)))
