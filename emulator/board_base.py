@@ -66,6 +66,15 @@ class EmulatedBoard:
         self._lib.kb_tx_many(self._h, self.index, self.BOARD, self._buf, n)
         return ctypes.string_at(self._buf, n)
 
+    def transfer(self, write: bytes, read_len: int) -> bytes:
+        """A whole transaction (START, write, [repeated START, read], STOP) in one call: the
+        events of start_write .. stop, for the virtual bus's fast path."""
+        if read_len > len(self._buf):
+            self._buf = ctypes.create_string_buffer(read_len)
+        self._lib.kb_transfer(self._h, self.index, self.BOARD, write, len(write), self._buf,
+                              read_len)
+        return ctypes.string_at(self._buf, read_len)
+
     def device_write(self, offset, data):
         data = bytes(data)
         if self._lib.kb_device_write(self._h, self.index, self.BOARD, offset, data, len(data)):

@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-ABI_VERSION = 2  # 2: the motor model's own entry points (kb_motor_*)
+ABI_VERSION = 3  # 2: the motor model's own entry points (kb_motor_*); 3: kb_transfer
 LLC, RNB = 0, 1
 PACKAGE_DIR = Path(__file__).resolve().parent
 ROOT = PACKAGE_DIR.parent
@@ -200,6 +200,7 @@ def _bind(lib: ctypes.CDLL) -> None:
         "kb_tx": (U8, [P, U32, U32]),
         "kb_tx_many": (None, [P, U32, U32, ctypes.c_void_p, U32]),
         "kb_stop": (None, [P, U32, U32]),
+        "kb_transfer": (None, [P, U32, U32, buf, U32, ctypes.c_void_p, U32]),
         "kb_device_write": (I32, [P, U32, U32, ctypes.c_uint16, buf, U32]),
         "kb_published": (None, [P, U32, U32, ctypes.c_void_p]),
         "kb_rf_reinit": (None, [P, U32, U32]),

@@ -211,6 +211,8 @@ class VirtualBus:
                 raise OSError(errno.EOPNOTSUPP, os.strerror(errno.EOPNOTSUPP)
                               + " (i2c-bcm2835 takes a read only as the last message)")
         faults = self.faults
+        if len(i2c_msgs) <= 2 and self._one_transfer(i2c_msgs, faults):
+            return
         with self._lock:
             addr = slave = None
             for msg in i2c_msgs:
@@ -239,6 +241,39 @@ class VirtualBus:
                     _rx_all(slave, payload)
             if slave is not None:
                 slave.stop()
+
+    def _one_transfer(self, msgs, faults: BusFaults) -> bool:
+        """[write] or [write, read] to one slave that takes a whole transaction in one call
+        (``transfer``): the same events, fault draws and order as the general path; False when
+        the messages are anything else (the general path then runs)."""
+        w = msgs[0]
+        if w.flags & I2C_M_RD:
+            return False
+        r = msgs[1] if len(msgs) == 2 else None
+        if r is not None and (r.addr != w.addr or not r.flags & I2C_M_RD):
+            return False
+        slave = self.devices.get(w.addr)
+        transfer = getattr(slave, "transfer", None)
+        if transfer is None:
+            return False
+        with self._lock:
+            slave = self._slave(w.addr)
+            self.transactions += 1
+            n = w.len
+            payload = ctypes.string_at(w.buf, n)
+            if n > 1 and faults.drop_write_rate > 0 and faults.roll(
+                    "drop_write", faults.drop_write_rate):
+                payload = payload[:1]
+            if r is None:
+                transfer(payload, 0)
+                return True
+            data = transfer(payload, r.len)
+            if faults.bit_flip_rate > 0:
+                data = bytearray(data)
+                faults.flip(data)
+                data = bytes(data)
+            ctypes.memmove(r.buf, data, r.len)
+            return True
 
     # ------------------------------------------------------------------ smbus2 API
     # Each method is the SMBus transaction Linux's i2c core emulates on a plain I2C adapter

@@ -20,7 +20,7 @@
 #include "rnb_emu.h"
 #include "rnb_map.h"
 
-#define KB_ABI_VERSION 2u /* 2: kb_motor_* */
+#define KB_ABI_VERSION 3u /* 2: kb_motor_*; 3: kb_transfer */
 #define KB_LLC 0u
 #define KB_RNB 1u
 #define KB_TICK_MS 20u
@@ -97,6 +97,23 @@ void kb_tx_many(kb_swarm_t *sw, uint32_t i, uint32_t b, uint8_t *out, uint32_t n
     kobot_regfile_t *rf = rf_of(sw, i, b);
     for (uint32_t k = 0; k < n; k++)
         out[k] = kobot_regfile_tx(rf);
+}
+
+/* One whole transaction in one call: START, the n_write bytes written, then (when n_read > 0)
+ * a repeated START and n_read bytes read, STOP: the same events as kb_start_write .. kb_stop. */
+void kb_transfer(kb_swarm_t *sw, uint32_t i, uint32_t b, const uint8_t *write, uint32_t n_write,
+                 uint8_t *out, uint32_t n_read)
+{
+    kobot_regfile_t *rf = rf_of(sw, i, b);
+    kobot_regfile_start_write(rf);
+    for (uint32_t k = 0; k < n_write; k++)
+        kobot_regfile_rx(rf, write[k]);
+    if (n_read) {
+        kobot_regfile_start_read(rf);
+        for (uint32_t k = 0; k < n_read; k++)
+            out[k] = kobot_regfile_tx(rf);
+    }
+    kobot_regfile_stop(rf);
 }
 
 /* A whole transaction: START, write (pointer + data) if nw, repeated START and read if nr, STOP. */
