@@ -66,14 +66,12 @@ class EmulatedBoard:
         self._lib.kb_tx_many(self._h, self.index, self.BOARD, self._buf, n)
         return ctypes.string_at(self._buf, n)
 
-    def transfer(self, write: bytes, read_len: int) -> bytes:
-        """A whole transaction (START, write, [repeated START, read], STOP) in one call: the
-        events of start_write .. stop, for the virtual bus's fast path."""
-        if read_len > len(self._buf):
-            self._buf = ctypes.create_string_buffer(read_len)
-        self._lib.kb_transfer(self._h, self.index, self.BOARD, write, len(write), self._buf,
-                              read_len)
-        return ctypes.string_at(self._buf, read_len)
+    def transfer(self, write, n_write: int, read_into, n_read: int) -> None:
+        """A whole transaction in one call: START, the first ``n_write`` bytes of the buffer
+        ``write``, then (``n_read`` > 0) a repeated START and ``n_read`` bytes read into the
+        buffer ``read_into``, STOP; the events of start_write .. stop, for the virtual bus's fast
+        path (buffers: ctypes arrays or pointers, e.g. smbus2 i2c_msg.buf)."""
+        self._lib.kb_transfer(self._h, self.index, self.BOARD, write, n_write, read_into, n_read)
 
     def device_write(self, offset, data):
         data = bytes(data)

@@ -200,7 +200,7 @@ def _bind(lib: ctypes.CDLL) -> None:
         "kb_tx": (U8, [P, U32, U32]),
         "kb_tx_many": (None, [P, U32, U32, ctypes.c_void_p, U32]),
         "kb_stop": (None, [P, U32, U32]),
-        "kb_transfer": (None, [P, U32, U32, buf, U32, ctypes.c_void_p, U32]),
+        "kb_transfer": (None, [P, U32, U32, ctypes.c_void_p, U32, ctypes.c_void_p, U32]),
         "kb_device_write": (I32, [P, U32, U32, ctypes.c_uint16, buf, U32]),
         "kb_published": (None, [P, U32, U32, ctypes.c_void_p]),
         "kb_rf_reinit": (None, [P, U32, U32]),

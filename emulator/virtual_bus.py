@@ -260,19 +260,17 @@ class VirtualBus:
             slave = self._slave(w.addr)
             self.transactions += 1
             n = w.len
-            payload = ctypes.string_at(w.buf, n)
             if n > 1 and faults.drop_write_rate > 0 and faults.roll(
                     "drop_write", faults.drop_write_rate):
-                payload = payload[:1]
+                n = 1  # the pointer arrives, the data does not
             if r is None:
-                transfer(payload, 0)
+                transfer(w.buf, n, None, 0)
                 return True
-            data = transfer(payload, r.len)
+            transfer(w.buf, n, r.buf, r.len)  # straight from and into the messages' buffers
             if faults.bit_flip_rate > 0:
-                data = bytearray(data)
+                data = bytearray(ctypes.string_at(r.buf, r.len))
                 faults.flip(data)
-                data = bytes(data)
-            ctypes.memmove(r.buf, data, r.len)
+                ctypes.memmove(r.buf, bytes(data), r.len)
             return True
 
     # ------------------------------------------------------------------ smbus2 API

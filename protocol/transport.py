@@ -49,8 +49,10 @@ class SMBusTransport:
 
     def __init__(self, bus=1) -> None:
         from smbus2 import SMBus, i2c_msg  # the `pi` extra
+        from smbus2.smbus2 import I2C_M_RD
 
         self._i2c_msg = i2c_msg
+        self._I2C_M_RD = I2C_M_RD
         # The (pointer write, read) message pairs already made: a controller reads the same few
         # blocks every cycle, and making two ctypes messages per read cost as much as the
         # transfer. The lock keeps a pair's read buffer to one transaction at a time.
@@ -85,10 +87,14 @@ class SMBusTransport:
             if pair is None:
                 if len(self._pairs) >= _MAX_MESSAGE_PAIRS:
                     self._pairs.clear()
-                pair = self._pairs[key] = (self._i2c_msg.write(address, key[1]),
-                                           self._i2c_msg.read(address, read_len))
-            self.bus.i2c_rdwr(*pair)
-            return ctypes.string_at(pair[1].buf, read_len)
+                # the read message as smbus2's i2c_msg.read makes it, keeping its buffer so the
+                # bytes come back without a foreign call
+                buf = ctypes.create_string_buffer(read_len)
+                pair = self._pairs[key] = (
+                    self._i2c_msg.write(address, key[1]),
+                    self._i2c_msg(addr=address, flags=self._I2C_M_RD, len=read_len, buf=buf), buf)
+            self.bus.i2c_rdwr(pair[0], pair[1])
+            return pair[2].raw
 
     def write(self, address: int, data: bytes) -> None:
         self.bus.i2c_rdwr(self._i2c_msg.write(address, bytes(data)))
