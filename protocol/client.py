@@ -257,6 +257,14 @@ class _VerifyMismatch(Exception):
     pass
 
 
+def _changed(block, **changes):
+    """``dataclasses.replace`` for the generated blocks (plain dataclasses, every field an init
+    field), without its per-call field introspection: the command is rebuilt every cycle."""
+    values = dict(block.__dict__)
+    values.update(changes)
+    return type(block)(**values)
+
+
 # ---------------------------------------------------------------------- LLC
 class LlcClient(BoardClient):
     """The LLC board: tracks, encoders, floor sensors, UART bridge."""
@@ -281,9 +289,9 @@ class LlcClient(BoardClient):
 
     def set_wheel_speeds(self, left_m_s: float, right_m_s: float, status_clear: int = 0,
                          verify: bool = False) -> None:
-        self.send_command(replace(self.command, control_mode=llc_map.ControlMode.VELOCITY,
-                                  wheel_speed_setpoint_m_s=(left_m_s, right_m_s),
-                                  status_clear=status_clear), verify=verify)
+        self.send_command(_changed(self.command, control_mode=llc_map.ControlMode.VELOCITY,
+                                   wheel_speed_setpoint_m_s=(left_m_s, right_m_s),
+                                   status_clear=status_clear), verify=verify)
 
     def set_pwm(self, left: float, right: float) -> None:
         self.send_command(replace(self.command, control_mode=llc_map.ControlMode.PWM,

@@ -313,3 +313,22 @@ def test_rnb_heartbeat_resends_the_last_command():
     rnb.heartbeat()
     assert board.get("emitter_enable") == 0 and board.stats.applied == 2
     assert replace(rnb_map.Command(), emitter_enable=0) == rnb.command
+
+
+def test_a_changed_command_is_what_dataclasses_replace_makes_for_every_block():
+    """The client rebuilds its command every cycle without dataclasses.replace; the result is
+    the same block, for every block class of both boards."""
+    import dataclasses
+
+    from kobot.protocol.client import _changed
+    from kobot.protocol.generated import rnb_map
+
+    for m in (llc_map, rnb_map):
+        for cls in m.BLOCKS.values():
+            block = cls()
+            first = dataclasses.fields(cls)[0]
+            value = getattr(block, first.name)
+            assert _changed(block) == dataclasses.replace(block) == block
+            assert _changed(block, **{first.name: value}) == dataclasses.replace(
+                block, **{first.name: value})
+            assert _changed(block) is not block
