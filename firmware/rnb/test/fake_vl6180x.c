@@ -20,15 +20,24 @@
 static fake_reg_t *slot(fake_vl6180x_t *c, uint16_t reg, int create)
 {
     uint64_t bit = (uint64_t)1u << (reg % 64u);
+    /* A register has one slot and slots never move until a reset empties the table, so a
+     * hint that still names this register is its slot (the ranging loop polls a handful of
+     * registers thousands of times a second). */
+    uint8_t *hint = &c->hint[reg % RNB_FAKE_HINTS];
+    if (*hint < c->n_regs && c->regs[*hint].reg == reg)
+        return &c->regs[*hint];
     /* newest first: the registers a ranging loop touches (start, clear, results) are added
      * after the boot-time settings */
     if (c->held & bit)
         for (uint8_t i = c->n_regs; i-- > 0;)
-            if (c->regs[i].reg == reg)
+            if (c->regs[i].reg == reg) {
+                *hint = i;
                 return &c->regs[i];
+            }
     if (!create || c->n_regs >= RNB_FAKE_REGS)
         return 0;
     c->held |= bit;
+    *hint = c->n_regs;
     fake_reg_t *r = &c->regs[c->n_regs++];
     *r = (fake_reg_t){reg, 0, 0};
     return r;
@@ -144,9 +153,10 @@ void fake_bus_advance(fake_bus_t *bus, uint32_t us)
             c->booted = 1;
         if (c->vhv_running && (int32_t)(bus->now_us - c->vhv_until_us) >= 0) {
             c->vhv_running = 0;
-            fake_poke(c, VL6180X_SYSRANGE__VHV_RECALIBRATE, 0);
-            fake_poke(c, VL6180X_RESULT__RANGE_STATUS,
-                      fake_reg(c, VL6180X_RESULT__RANGE_STATUS) | 1u); /* ready again */
+            /* the chip's own updates: no mandatory setting changes (set_result) */
+            set_result(c, VL6180X_SYSRANGE__VHV_RECALIBRATE, 0);
+            set_result(c, VL6180X_RESULT__RANGE_STATUS,
+                       fake_reg(c, VL6180X_RESULT__RANGE_STATUS) | 1u); /* ready again */
         }
     }
     finish_measurements(bus);
@@ -186,8 +196,8 @@ static void register_written(fake_bus_t *bus, fake_vl6180x_t *c, uint16_t reg, u
             r->value = 0x03u; /* trigger held, vhv_status set, until the firmware is done */
             c->vhv_until_us = bus->now_us + CHIP_VHV_US;
             c->vhv_running = 1;
-            fake_poke(c, VL6180X_RESULT__RANGE_STATUS,
-                      fake_reg(c, VL6180X_RESULT__RANGE_STATUS) & (uint8_t)~1u);
+            set_result(c, VL6180X_RESULT__RANGE_STATUS,
+                       fake_reg(c, VL6180X_RESULT__RANGE_STATUS) & (uint8_t)~1u);
         }
         return;
     case VL6180X_SYSRANGE__START:
@@ -196,8 +206,8 @@ static void register_written(fake_bus_t *bus, fake_vl6180x_t *c, uint16_t reg, u
             return;
         }
         if ((v & 0x01u) && !c->measuring) {
-            fake_poke(c, VL6180X_RESULT__RANGE_STATUS,
-                      fake_reg(c, VL6180X_RESULT__RANGE_STATUS) & (uint8_t)~1u); /* busy */
+            set_result(c, VL6180X_RESULT__RANGE_STATUS,
+                       fake_reg(c, VL6180X_RESULT__RANGE_STATUS) & (uint8_t)~1u); /* busy */
             uint8_t k = (uint8_t)(c - bus->chips);
             const fake_vl6180x_t *left = &bus->chips[(k + 1u) % bus->n_chips];
             const fake_vl6180x_t *right = &bus->chips[(k + bus->n_chips - 1u) % bus->n_chips];

@@ -30,6 +30,7 @@
  * or that hold a reset/result value in a small table (the QEMU test image has 8 KB of RAM).
  * Registers never written read as 0. */
 #define RNB_FAKE_REGS 72u
+#define RNB_FAKE_HINTS 16u
 
 typedef struct {
     uint16_t reg;
@@ -43,6 +44,7 @@ typedef struct {
     fake_reg_t regs[RNB_FAKE_REGS];
     uint8_t n_regs;
     uint64_t held;          /* bit (reg % 64) set when the table may hold reg: a fast miss */
+    uint8_t hint[RNB_FAKE_HINTS]; /* slot of the last register found per (reg % hints): a fast hit */
     uint8_t enabled;        /* CE line */
     uint8_t booted;
     uint32_t enabled_at_us;
