@@ -67,6 +67,7 @@ from __future__ import annotations
 import errno
 import hashlib
 import hmac
+import select
 import socket
 import struct
 import time
@@ -500,6 +501,9 @@ class QTableLink:
                               f"controller or set swarm.udp_port to a free port") from None
             raise
         self._sock.setblocking(False)
+        # one poll(2) tells an empty socket (the usual cycle) for less than a failing recvmsg
+        self._readable = select.poll()
+        self._readable.register(self._sock, select.POLLIN)
 
     @classmethod
     def from_config(cls, config, expected_shape: tuple[int, int] | None = None,
@@ -547,6 +551,8 @@ class QTableLink:
         """Read what has arrived, until the socket is empty or ``budget_s`` is spent, and return
         the accepted messages (only the newest per sender is kept for merging anyway)."""
         accepted = []
+        if not self._readable.poll(0):  # nothing arrived and no error pending
+            return accepted
         t_end = clock() + budget_s
         sock = self._sock
         cmsg_space = socket.CMSG_SPACE(4) if self._rxq_ovfl else 0
