@@ -152,6 +152,10 @@ FAILURE_CAUSES = ("link_lost", "timeout", "io", "crc", "verify", "command_not_ta
 
 # The class codes of the RnB map and the behaviours' observation layout are separate namespaces;
 # NO_DATA (a dead ranging sensor) is nothing seen, for the behaviours.
+# status masks, made once (an enum Flag's | costs more than the rest of a status check)
+_LLC_REFUSED = int(llc_map.Status.CRC_ERROR | llc_map.Status.WRITE_REJECTED)
+_LLC_CMD_TIMEOUT = int(llc_map.Status.CMD_TIMEOUT)
+_RNB_REFUSED = int(rnb_map.Status.CRC_ERROR | rnb_map.Status.WRITE_REJECTED)
 _RNB_CLASS = {int(rnb_map.SectorClass.NONE): RNB_CLASS_NONE,
               int(rnb_map.SectorClass.OBSTACLE): RNB_CLASS_OBSTACLE,
               int(rnb_map.SectorClass.ROBOT): RNB_CLASS_ROBOT,
@@ -732,7 +736,7 @@ class RobotController:
         """Did the LLC take our last command? (cause, message) when it did not."""
         status = int(tel.status)
         S = llc_map.Status
-        refused = status & int(S.CRC_ERROR | S.WRITE_REJECTED)
+        refused = status & _LLC_REFUSED
         if refused:
             self._status_clear |= refused
             what = " and ".join(n for n, b in (("crc_error", S.CRC_ERROR),
@@ -740,7 +744,7 @@ class RobotController:
             return "board_write_rejected", f"the LLC board refused a write ({what})"
         if self._commanded_mode is None:
             return None
-        if status & int(S.CMD_TIMEOUT):
+        if status & _LLC_CMD_TIMEOUT:
             return ("command_not_taken", ("the LLC board reports cmd_timeout: our commands are "
                                           "not reaching it (dropped writes?)"))
         if int(tel.active_mode) != self._commanded_mode:
@@ -751,8 +755,7 @@ class RobotController:
     def _check_rnb_status(self, rnb) -> tuple[str, str] | None:
         """The RnB board's sticky refusals (the controller writes it only to configure it; its
         ``cmd_timeout`` is expected, it keeps ranging). Cleared with an RnB command."""
-        S = rnb_map.Status
-        refused = int(rnb.status) & int(S.CRC_ERROR | S.WRITE_REJECTED)
+        refused = int(rnb.status) & _RNB_REFUSED
         if not refused:
             return None
         try:
@@ -821,12 +824,13 @@ class RobotController:
 
     def _fill_rnb(self, tel) -> None:
         obs = self.obs
+        classes, ranges, ids = tel.sector_class, tel.range_m, tel.robot_id_seen
         for k in range(N_RNB_SECTORS):
-            cls = _RNB_CLASS.get(int(tel.sector_class[k]), RNB_CLASS_NONE)
+            cls = _RNB_CLASS.get(int(classes[k]), RNB_CLASS_NONE)
             obs[OBS_RNB_CLASS + k] = cls
             # a robot heard beyond ranging reach has no range (register 0): far, never touching
-            obs[OBS_RNB_RANGE_M + k] = rnb_range_m(tel.range_m[k]) if cls != RNB_CLASS_NONE else math.inf
-            rid = int(tel.robot_id_seen[k])
+            obs[OBS_RNB_RANGE_M + k] = rnb_range_m(ranges[k]) if cls != RNB_CLASS_NONE else math.inf
+            rid = int(ids[k])
             obs[OBS_RNB_ID + k] = rid if cls == RNB_CLASS_ROBOT and rid != _RNB_NO_ID else NO_ROBOT
 
     def _fill_landmark(self, sighting: Sighting | None) -> None:
