@@ -24,7 +24,7 @@ import math
 import time
 from dataclasses import dataclass, field, replace
 
-from .blocks import BlockCodec, CrcError
+from .blocks import BlockCodec, CrcError, check_block
 from .generated import llc_map, rnb_map, robot
 from .transport import Transport
 
@@ -206,8 +206,10 @@ class BoardClient:
             if verify:
                 self._limit_to_deadline()  # the read-back shares the budget too
                 back = self.transport.write_read(self.address, bytes([cls.OFFSET]), cls.SIZE)
-                got = cls.from_bytes(back)
-                if got.to_bytes() != payload:
+                if back != payload:  # bytes for bytes: the board holds exactly what was sent
+                    if len(back) != cls.SIZE:
+                        raise ValueError(f"{cls.NAME}: expected {cls.SIZE} bytes, got {len(back)}")
+                    check_block(cls, back)  # a corrupt read-back is a CRC error, not a mismatch
                     raise _VerifyMismatch(f"block {cls.NAME!r} read back differently "
                                           f"({back.hex()} vs {payload.hex()})")
         self._retry(f"write of block {cls.NAME!r}", op)
@@ -255,6 +257,14 @@ class _VerifyMismatch(Exception):
     pass
 
 
+def _changed(block, **changes):
+    """``dataclasses.replace`` for the generated blocks (plain dataclasses, every field an init
+    field), without its per-call field introspection: the command is rebuilt every cycle."""
+    values = dict(block.__dict__)
+    values.update(changes)
+    return type(block)(**values)
+
+
 # ---------------------------------------------------------------------- LLC
 class LlcClient(BoardClient):
     """The LLC board: tracks, encoders, floor sensors, UART bridge."""
@@ -279,9 +289,9 @@ class LlcClient(BoardClient):
 
     def set_wheel_speeds(self, left_m_s: float, right_m_s: float, status_clear: int = 0,
                          verify: bool = False) -> None:
-        self.send_command(replace(self.command, control_mode=llc_map.ControlMode.VELOCITY,
-                                  wheel_speed_setpoint_m_s=(left_m_s, right_m_s),
-                                  status_clear=status_clear), verify=verify)
+        self.send_command(_changed(self.command, control_mode=llc_map.ControlMode.VELOCITY,
+                                   wheel_speed_setpoint_m_s=(left_m_s, right_m_s),
+                                   status_clear=status_clear), verify=verify)
 
     def set_pwm(self, left: float, right: float) -> None:
         self.send_command(replace(self.command, control_mode=llc_map.ControlMode.PWM,
@@ -361,11 +371,23 @@ class LlcClient(BoardClient):
 
 
 # ---------------------------------------------------------------------- RnB
+#: an RnB range register at this value (protocol 2.1) means "no range measured": nothing in
+#: range, no data, or a robot heard beyond time-of-flight range. It never means touching: the
+#: firmware reports an object at the sensor face as the nearest range, 1 mm.
+RNB_RANGE_UNMEASURED_M = robot.RNB_RANGE_UNMEASURED_MM * 1e-3
+
+
+def rnb_range_m(register_m: float) -> float:
+    """An RnB range register (range_m[k], nearest_*_range_m) as a distance: ``math.inf`` when no
+    range was measured, so that a robot heard but not ranged is never taken for one touching."""
+    return math.inf if register_m <= RNB_RANGE_UNMEASURED_M else register_m
+
+
 @dataclass(frozen=True)
 class Sector:
     index: int          # 0 front, counter-clockwise
     bearing_rad: float  # 2*pi*index/8, wrapped to -pi..pi
-    range_m: float      # math.inf when nothing is seen
+    range_m: float      # math.inf when nothing is seen or no range was measured
     kind: str           # "none", "obstacle", "robot", "no_data"
     signal: int
     robot_id: int       # -1 when none
@@ -393,7 +415,7 @@ class RnbClient(BoardClient):
         for k in range(self.N_SECTORS):
             kind = rnb_map.SectorClass(tel.sector_class[k]).name.lower()
             bearing = math.atan2(math.sin(2 * math.pi * k / 8), math.cos(2 * math.pi * k / 8))
-            rng = tel.range_m[k] if kind in ("obstacle", "robot") else math.inf
+            rng = rnb_range_m(tel.range_m[k]) if kind in ("obstacle", "robot") else math.inf
             rid = tel.robot_id_seen[k]
             sectors.append(Sector(k, bearing, rng, kind, tel.signal[k], -1 if rid == robot.RNB_NO_ROBOT_ID else rid))
         return RnbReading(tel, sectors)

@@ -21,6 +21,7 @@ Implementations:
 
 from __future__ import annotations
 
+import ctypes
 import errno
 import os
 import threading
@@ -39,14 +40,24 @@ def _nak(address: int) -> OSError:
     return OSError(errno.EREMOTEIO, f"{os.strerror(errno.EREMOTEIO)}: no ACK from 0x{address:02X}")
 
 
+_MAX_MESSAGE_PAIRS = 64
+
+
 class SMBusTransport:
     """A Linux I2C bus through smbus2. ``bus`` is a bus number (``1`` on a Pi) or an object with
     smbus2's ``i2c_rdwr`` (``smbus2.SMBus`` or the emulator's virtual bus)."""
 
     def __init__(self, bus=1) -> None:
         from smbus2 import SMBus, i2c_msg  # the `pi` extra
+        from smbus2.smbus2 import I2C_M_RD
 
         self._i2c_msg = i2c_msg
+        self._I2C_M_RD = I2C_M_RD
+        # The (pointer write, read) message pairs already made: a controller reads the same few
+        # blocks every cycle, and making two ctypes messages per read cost as much as the
+        # transfer. The lock keeps a pair's read buffer to one transaction at a time.
+        self._pairs: dict[tuple[int, bytes, int], tuple] = {}
+        self._pairs_lock = threading.Lock()
         self._owns = isinstance(bus, int)
         self._bus_number = bus if self._owns else None
         self.bus = SMBus(bus) if self._owns else bus
@@ -70,10 +81,20 @@ class SMBusTransport:
         self.reconnects += 1
 
     def write_read(self, address: int, data: bytes, read_len: int) -> bytes:
-        msg_w = self._i2c_msg.write(address, bytes(data))
-        msg_r = self._i2c_msg.read(address, read_len)
-        self.bus.i2c_rdwr(msg_w, msg_r)
-        return bytes(msg_r)
+        key = (address, bytes(data), read_len)
+        with self._pairs_lock:
+            pair = self._pairs.get(key)
+            if pair is None:
+                if len(self._pairs) >= _MAX_MESSAGE_PAIRS:
+                    self._pairs.clear()
+                # the read message as smbus2's i2c_msg.read makes it, keeping its buffer so the
+                # bytes come back without a foreign call
+                buf = ctypes.create_string_buffer(read_len)
+                pair = self._pairs[key] = (
+                    self._i2c_msg.write(address, key[1]),
+                    self._i2c_msg(addr=address, flags=self._I2C_M_RD, len=read_len, buf=buf), buf)
+            self.bus.i2c_rdwr(pair[0], pair[1])
+            return pair[2].raw
 
     def write(self, address: int, data: bytes) -> None:
         self.bus.i2c_rdwr(self._i2c_msg.write(address, bytes(data)))
