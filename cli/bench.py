@@ -47,6 +47,9 @@ def register(subparsers) -> None:
                                ("elf", "kobot.emulator.stm32.bench", "the flashed images")):
         e = sub.add_parser(name, help=f"speed of {what} (options: see {module})")
         e.add_argument("--json", action="store_true", help="print one JSON object")
+        if name == "sim":
+            e.add_argument("--parts", action="store_true",
+                           help="nanoseconds per robot-step of each part of the loop instead")
         if name == "elf":
             e.add_argument("--seconds", type=float, default=2.0,
                            help="virtual seconds per board (default 2)")

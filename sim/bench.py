@@ -63,11 +63,16 @@ def measure(n_trials: int = 16, duration_s: float = 100_000.0, interpreted_durat
             "scene": "srla, 20 robots, 5x10 m, cue 0.7 m, 16 trials, dt 0.512 s"}
 
 
-def run(args) -> dict:
-    result = measure()
+def run(args) -> int:
+    if getattr(args, "parts", False):
+        from kobot.sim.bench_parts import measure as measure_parts
+
+        result = measure_parts()
+    else:
+        result = measure()
     if getattr(args, "json", False):
         print(json.dumps(result))
     else:
         for k, v in result.items():
             print(f"{k:32s} {v}")
-    return result
+    return 0

@@ -246,7 +246,7 @@ def compiled_run_steps():
         # atomic refcount updates around every call that passes an array view cost more than
         # the behaviour itself (measured: 6x slower with them).
         _RUN_STEPS_COMPILED = compile_with_dependencies(
-            run_steps, [behaviours, W, *W.jit_dependencies()], _nrt=False)
+            run_steps, [behaviours, W, *W.jit_dependencies()], _nrt=False, error_model="numpy")
     return _RUN_STEPS_COMPILED
 
 

@@ -1,0 +1,273 @@
+"""`kobot bench sim --parts`: nanoseconds per robot-step of each part of the simulator's loop.
+
+A benchmark of the pieces, not a profile: numba inlines everything into one loop, so the parts
+are timed as compiled variants that replay recorded inputs. The bench scene (SRLA, 20 robots,
+5 x 10 m) runs for a while so the swarm is in a realistic state (aggregated, learning); at
+several points its full state and the next steps' random draws are recorded. Then, on copies of
+those snapshots:
+
+- ``run_steps``: the whole loop for ``replay_steps`` steps from each snapshot;
+- the world step of one recorded step, built up stage by stage (each stage minus the one before
+  it is that part's cost): copying the state (the harness' own overhead, subtracted), ``move``,
+  the contact solver ``resolve`` (with the RnB robot-robot pass), ``odometry``, ``sense_own``
+  (floor, walls, camera, noise);
+- ``behaviour``: fill_observation + behaviour_step + tracks_from_unicycle for every robot of
+  the recorded step, on copies of its behaviour state;
+- ``rest``: run_steps minus the world step and the behaviour (the SRLA exchange, NAS, the loop).
+
+Figures are the minimum over ``repeats`` (the least disturbed run on a shared machine).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from kobot.controller.jit import hot_jitable
+from kobot.controller.behaviours.dispatch import behaviour_step
+from kobot.controller.behaviours.layout import CMD_OMEGA_RAD_S, CMD_V_M_S
+from kobot.emulator import world as W
+from kobot.emulator.world_contacts import _resolve
+from kobot.emulator.world_motion import move_trial, odometry_trial
+from kobot.emulator.world_sensors import _sense_own
+from kobot.sim import engine as E
+
+
+@hot_jitable
+def _copy2(dst, src):
+    for a in range(src.shape[0]):
+        for b in range(src.shape[1]):
+            dst[a, b] = src[a, b]
+
+
+# ---- the stages (compiled below); s: snapshot index, each robot-step on fresh copies --------------
+@hot_jitable
+def _stage_world(level, params, worlds, senses, vls, vrs, noises, scratch_w, scratch_s, reps, dt_s):
+    n_snap = worlds.shape[0]
+    sent = 0
+    for _ in range(reps):
+        for s in range(n_snap):
+            for t in range(worlds.shape[1]):
+                wt = scratch_w
+                st = scratch_s
+                _copy2(wt, worlds[s, t])
+                _copy2(st, senses[s, t])
+                if level >= 1:
+                    move_trial(params, wt, vls[s, t], vrs[s, t], dt_s, noises[s, t])
+                if level >= 2:
+                    sent += _resolve(params, wt, st, True)
+                if level >= 3:
+                    odometry_trial(params, wt)
+                if level >= 4:
+                    _sense_own(params, wt, noises[s, t], st)
+    return sent
+
+
+@hot_jitable
+def _stage_behaviour(level, algo, params, bparams, worlds, senses, obs, states, qs, rands,
+                    scratch_state, cmd, reps, t_s, dt_s):
+    n_snap = worlds.shape[0]
+    acc = 0.0
+    for _ in range(reps):
+        for s in range(n_snap):
+            for t in range(worlds.shape[1]):
+                wt = worlds[s, t]
+                st = senses[s, t]
+                for i in range(wt.shape[1]):
+                    src = states[s, t, i]
+                    for k in range(src.shape[0]):
+                        scratch_state[k] = src[k]
+                    o = obs[i]
+                    if level >= 1:
+                        E.fill_observation(o, wt, st, i, t_s[s], dt_s)
+                    if level >= 2:
+                        behaviour_step(algo, scratch_state, qs[s, t, i], bparams, o, rands[s, t, i],
+                                       cmd)
+                    if level >= 3:
+                        vl, vr = W.tracks_from_unicycle(params, cmd[CMD_V_M_S],
+                                                        cmd[CMD_OMEGA_RAD_S])
+                        acc += vl + vr
+    return acc
+
+
+# one compiled function per stage, the stage a constant the compiler folds
+def stage_world_0(params, worlds, senses, vls, vrs, noises, scratch_w, scratch_s, reps, dt_s):
+    return _stage_world(0, params, worlds, senses, vls, vrs, noises, scratch_w, scratch_s, reps, dt_s)
+
+
+def stage_world_1(params, worlds, senses, vls, vrs, noises, scratch_w, scratch_s, reps, dt_s):
+    return _stage_world(1, params, worlds, senses, vls, vrs, noises, scratch_w, scratch_s, reps, dt_s)
+
+
+def stage_world_2(params, worlds, senses, vls, vrs, noises, scratch_w, scratch_s, reps, dt_s):
+    return _stage_world(2, params, worlds, senses, vls, vrs, noises, scratch_w, scratch_s, reps, dt_s)
+
+
+def stage_world_3(params, worlds, senses, vls, vrs, noises, scratch_w, scratch_s, reps, dt_s):
+    return _stage_world(3, params, worlds, senses, vls, vrs, noises, scratch_w, scratch_s, reps, dt_s)
+
+
+def stage_world_4(params, worlds, senses, vls, vrs, noises, scratch_w, scratch_s, reps, dt_s):
+    return _stage_world(4, params, worlds, senses, vls, vrs, noises, scratch_w, scratch_s, reps, dt_s)
+
+
+def stage_behaviour_0(algo, params, bparams, worlds, senses, obs, states, qs, rands, scratch_state,
+                      cmd, reps, t_s, dt_s):
+    return _stage_behaviour(0, algo, params, bparams, worlds, senses, obs, states, qs, rands,
+                            scratch_state, cmd, reps, t_s, dt_s)
+
+
+def stage_behaviour_1(algo, params, bparams, worlds, senses, obs, states, qs, rands, scratch_state,
+                      cmd, reps, t_s, dt_s):
+    return _stage_behaviour(1, algo, params, bparams, worlds, senses, obs, states, qs, rands,
+                            scratch_state, cmd, reps, t_s, dt_s)
+
+
+def stage_behaviour_2(algo, params, bparams, worlds, senses, obs, states, qs, rands, scratch_state,
+                      cmd, reps, t_s, dt_s):
+    return _stage_behaviour(2, algo, params, bparams, worlds, senses, obs, states, qs, rands,
+                            scratch_state, cmd, reps, t_s, dt_s)
+
+
+def stage_behaviour_3(algo, params, bparams, worlds, senses, obs, states, qs, rands, scratch_state,
+                      cmd, reps, t_s, dt_s):
+    return _stage_behaviour(3, algo, params, bparams, worlds, senses, obs, states, qs, rands,
+                            scratch_state, cmd, reps, t_s, dt_s)
+
+
+_COMPILED = {}
+
+
+def _compiled(func):
+    if func.__name__ not in _COMPILED:
+        from kobot.controller import behaviours
+        from kobot.emulator.world_jit import compile_with_dependencies
+
+        _COMPILED[func.__name__] = compile_with_dependencies(
+            func, [behaviours, W, E, *W.jit_dependencies()], _nrt=False)
+    return _COMPILED[func.__name__]
+
+
+# ---- recording the scene's state ----------------------------------------------------------------
+def record(setup, trials: int, seed: int, every_steps: int, n_snapshots: int, replay_steps: int):
+    """Run the scene and keep the full loop state at n_snapshots chunk starts (every_steps apart)."""
+    snaps = []
+    real = E.compiled_run_steps()
+
+    def recording(*args):
+        (algo, wparams, bparams, world, sense, obs, state, q, cmd, v_left, v_right,
+         rand, noise, noisy, first, dt_s, slots, nas, merges, sent_back) = args
+        if first > 0 and first % every_steps == 0 and len(snaps) < n_snapshots:
+            snaps.append(dict(world=world.copy(), sense=sense.copy(), state=state.copy(),
+                              q=q.copy(), cmd=cmd.copy(), rand=rand[:, :replay_steps].copy(),
+                              noise=(noise[:, :replay_steps] if noisy else noise).copy(),
+                              first=first))
+        return real(*args)
+
+    saved = E.compiled_run_steps
+    E.compiled_run_steps = lambda: recording
+    try:
+        E.simulate(setup.with_(duration_s=setup.dt_s * every_steps * (n_snapshots + 1)),
+                   trials, seed)
+    finally:
+        E.compiled_run_steps = saved
+    return snaps
+
+
+def _best(fn, repeats):
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def measure(trials: int = 8, every_steps: int = 4096, n_snapshots: int = 24,
+            replay_steps: int = 64, reps: int = 20, repeats: int = 5, seed: int = 1) -> dict:
+    from kobot.sim.bench import _scene
+
+    setup = _scene(1.0)
+    wparams = setup.world.pack()
+    bparams = setup.behaviour_params.to_array()
+    code = E.algo_code(setup.algo)
+    dt_s = setup.dt_s
+    noisy = setup.world.has_noise
+    snaps = record(setup, trials, seed, every_steps, n_snapshots, replay_steps)
+    n = setup.n_robots
+    run = E.compiled_run_steps()
+
+    # the whole loop, replay_steps from every snapshot
+    def whole():
+        for sn in snaps:
+            world = sn["world"].copy()
+            sense = sn["sense"].copy()
+            state = sn["state"].copy()
+            q = sn["q"].copy()
+            cmd = sn["cmd"].copy()
+            obs = np.zeros((trials, n, E.OBS_SIZE))
+            vl = np.zeros((trials, n))
+            vr = np.zeros((trials, n))
+            slots = np.full(replay_steps, -1, dtype=np.int64)
+            nas = np.zeros((trials, 1))
+            m = np.zeros(trials, dtype=np.int64)
+            sb = np.zeros(trials, dtype=np.int64)
+            run(code, wparams, bparams, world, sense, obs, state, q, cmd, vl, vr, sn["rand"],
+                sn["noise"], noisy, sn["first"], dt_s, slots, nas, m, sb)
+
+    whole_s = _best(whole, repeats)
+    whole_ns = whole_s / (len(snaps) * trials * n * replay_steps) * 1e9
+
+    # one recorded step per snapshot: its inputs (the commands of the loop's first step)
+    worlds = np.stack([s["world"] for s in snaps])
+    senses = np.stack([s["sense"] for s in snaps])
+    states = np.stack([s["state"] for s in snaps])
+    qs = np.stack([s["q"] for s in snaps])
+    rands = np.stack([s["rand"][:, 0] for s in snaps])
+    noises = np.stack([(s["noise"][:, 0]) for s in snaps])
+    t_s = np.array([s["first"] * dt_s for s in snaps])
+    vls = np.zeros((len(snaps), trials, n))
+    vrs = np.zeros((len(snaps), trials, n))
+    for k, sn in enumerate(snaps):
+        obs = np.zeros((trials, n, E.OBS_SIZE))
+        world = sn["world"].copy()
+        run(code, wparams, bparams, world, sn["sense"].copy(), obs, sn["state"].copy(),
+            sn["q"].copy(), sn["cmd"].copy(), vls[k], vrs[k], np.ascontiguousarray(sn["rand"][:, :1]),
+            np.ascontiguousarray(sn["noise"][:, :1]), noisy, sn["first"], dt_s,
+            np.full(1, -1, dtype=np.int64), np.zeros((trials, 1)), np.zeros(trials, dtype=np.int64),
+            np.zeros(trials, dtype=np.int64))
+    sw = np.empty_like(worlds[0, 0])
+    ss = np.empty_like(senses[0, 0])
+    per = len(snaps) * trials * n * reps
+    world_ns = []
+    for world_fn in (stage_world_0, stage_world_1, stage_world_2, stage_world_3, stage_world_4):
+        world_fn = _compiled(world_fn)
+        world_ns.append(_best(lambda: world_fn(wparams, worlds, senses, vls, vrs, noises,
+                                               sw, ss, reps, dt_s), repeats) / per * 1e9)
+    obs = np.zeros((n, E.OBS_SIZE))
+    s_state = np.empty(states.shape[-1])
+    cmd = np.zeros(E.CMD_SIZE)
+    beh_ns = []
+    for beh_fn in (stage_behaviour_0, stage_behaviour_1, stage_behaviour_2, stage_behaviour_3):
+        beh_fn = _compiled(beh_fn)
+        beh_ns.append(_best(lambda: beh_fn(code, wparams, bparams, worlds, senses, obs,
+                                           states, qs, rands, s_state, cmd, reps, t_s, dt_s),
+                            repeats) / per * 1e9)
+    parts = {
+        "run_steps": whole_ns,
+        "world_step": world_ns[4] - world_ns[0],
+        "move": world_ns[1] - world_ns[0],
+        "resolve": world_ns[2] - world_ns[1],
+        "odometry": world_ns[3] - world_ns[2],
+        "sense_own": world_ns[4] - world_ns[3],
+        "behaviour": beh_ns[3] - beh_ns[0],
+        "fill_observation": beh_ns[1] - beh_ns[0],
+        "behaviour_step": beh_ns[2] - beh_ns[1],
+        "tracks": beh_ns[3] - beh_ns[2],
+    }
+    parts["rest"] = parts["run_steps"] - parts["world_step"] - parts["behaviour"]
+    out = {f"{k}_ns": round(v, 1) for k, v in parts.items()}
+    out["harness_copy_ns"] = {"world": round(world_ns[0], 1), "behaviour": round(beh_ns[0], 1)}
+    out["scene"] = (f"srla, 20 robots, 5x10 m, {trials} trials, {len(snaps)} snapshots "
+                    f"{every_steps * dt_s:g} s apart, {replay_steps} steps replayed from each")
+    return out
