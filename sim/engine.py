@@ -209,12 +209,14 @@ def run_steps(algo, wparams, bparams, world, sense, obs, state, q, cmd, v_left, 
     n_steps = rand.shape[1]
     n_trials = world.shape[0]
     n = world.shape[2]
-    for s in range(n_steps):
-        t_s = (first_step + s) * dt_s
-        slot = sample_slot[s]
-        for t in range(n_trials):
-            wt = world[t]
-            st = sense[t]
+    # Trials never interact, so each runs all its steps before the next starts: one trial's
+    # arrays stay in the cache for the whole chunk.
+    for t in range(n_trials):
+        wt = world[t]
+        st = sense[t]
+        for s in range(n_steps):
+            t_s = (first_step + s) * dt_s
+            slot = sample_slot[s]
             ntr = noise[t, s] if noise_per_step else noise[t, 0]
             rs = rand[t, s]
             for i in range(n):
