@@ -202,10 +202,7 @@ class _Compiled:
             # The drivers allocate nothing, so they run without numba's reference counting:
             # its atomic updates around every call that passes an array view would cost more
             # than the physics of a robot step.
-            # numpy's error model: no zero-division checks (a run that completes gives the
-            # same bits either way), which lets the compiler keep the loops tight.
-            return compile_with_dependencies(func, jit_dependencies(), _nrt=False,
-                                             error_model="numpy")
+            return compile_with_dependencies(func, jit_dependencies(), _nrt=False)
 
         self.step_world = build(step_world)
         self.step_and_sense_world = build(step_and_sense_world)

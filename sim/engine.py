@@ -246,12 +246,9 @@ def compiled_run_steps():
 
         # No reference counting: the loop allocates nothing, and on this class of machine the
         # atomic refcount updates around every call that passes an array view cost more than
-        # the behaviour itself (measured: 6x slower with them). numpy's error model: no check
-        # for a zero divisor before every division (a run that completes gives the same bits
-        # either way; one that would have raised ZeroDivisionError gets inf or nan instead),
-        # measured ~12 % faster on the bench scene.
+        # the behaviour itself (measured: 6x slower with them).
         _RUN_STEPS_COMPILED = compile_with_dependencies(
-            run_steps, [behaviours, W, *W.jit_dependencies()], _nrt=False, error_model="numpy")
+            run_steps, [behaviours, W, *W.jit_dependencies()], _nrt=False)
     return _RUN_STEPS_COMPILED
 
 
