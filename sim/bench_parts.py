@@ -184,7 +184,7 @@ def _best(fn, repeats):
 
 
 def measure(trials: int = 8, every_steps: int = 4096, n_snapshots: int = 24,
-            replay_steps: int = 64, reps: int = 20, repeats: int = 5, seed: int = 1) -> dict:
+            replay_steps: int = 64, reps: int = 10, repeats: int = 15, seed: int = 1) -> dict:
     from kobot.sim.bench import _scene
 
     setup = _scene(1.0)
@@ -239,20 +239,25 @@ def measure(trials: int = 8, every_steps: int = 4096, n_snapshots: int = 24,
     sw = np.empty_like(worlds[0, 0])
     ss = np.empty_like(senses[0, 0])
     per = len(snaps) * trials * n * reps
-    world_ns = []
-    for world_fn in (stage_world_0, stage_world_1, stage_world_2, stage_world_3, stage_world_4):
-        world_fn = _compiled(world_fn)
-        world_ns.append(_best(lambda: world_fn(wparams, worlds, senses, vls, vrs, noises,
-                                               sw, ss, reps, dt_s), repeats) / per * 1e9)
     obs = np.zeros((n, E.OBS_SIZE))
     s_state = np.empty(states.shape[-1])
     cmd = np.zeros(E.CMD_SIZE)
-    beh_ns = []
-    for beh_fn in (stage_behaviour_0, stage_behaviour_1, stage_behaviour_2, stage_behaviour_3):
-        beh_fn = _compiled(beh_fn)
-        beh_ns.append(_best(lambda: beh_fn(code, wparams, bparams, worlds, senses, obs,
-                                           states, qs, rands, s_state, cmd, reps, t_s, dt_s),
-                            repeats) / per * 1e9)
+    world_fns = [_compiled(f) for f in (stage_world_0, stage_world_1, stage_world_2,
+                                        stage_world_3, stage_world_4)]
+    beh_fns = [_compiled(f) for f in (stage_behaviour_0, stage_behaviour_1, stage_behaviour_2,
+                                      stage_behaviour_3)]
+    calls = ([lambda f=f: f(wparams, worlds, senses, vls, vrs, noises, sw, ss, reps, dt_s)
+              for f in world_fns]
+             + [lambda f=f: f(code, wparams, bparams, worlds, senses, obs, states, qs, rands,
+                              s_state, cmd, reps, t_s, dt_s) for f in beh_fns])
+    # every stage once per round, round after round: a change in the machine's load falls on
+    # all of them alike, and the minimum over the rounds is each one's least disturbed run
+    best = [float("inf")] * len(calls)
+    for _ in range(repeats):
+        for k, call in enumerate(calls):
+            best[k] = min(best[k], _best(call, 1))
+    world_ns = [b / per * 1e9 for b in best[:len(world_fns)]]
+    beh_ns = [b / per * 1e9 for b in best[len(world_fns):]]
     parts = {
         "run_steps": whole_ns,
         "world_step": world_ns[4] - world_ns[0],
