@@ -234,7 +234,8 @@ def test_a5_changes_the_meeting_range_only_a_lone_robot_drives_as_in_a0():
 
 def test_the_report_calls_a5b_degenerate_with_its_numbers_and_a5_a_comparison(tmp_path):
     text = (ROOT / "experiments" / "ablations.toml").read_text()
-    text = text.replace("trials = 20", "trials = 3").replace("duration_s = 200000", "duration_s = 4000")
+    text = text.replace("trials = 20", "trials = 3").replace("\nduration_s = 200000", "\nduration_s = 4000")
+    text = text.replace("\nmax_duration_s = 400000", "\nmax_duration_s = 4000")  # no extension
     text = text.replace("box_last_s = 20000", "box_last_s = 400")
     path = tmp_path / "abl.toml"
     path.write_text(text)
