@@ -249,7 +249,8 @@ def run_file(path: Path, out: Path, *, workers: int = 2, dask_scheduler: str | N
         "workers": workers, "engine": engine,
         "machine": f"{platform.machine()}, {platform.python_implementation()} "
                    f"{platform.python_version()}",
-        "command": f"kobot experiment {_relative(exp.path)} --profile {prof.name}"}
+        "command": f"kobot experiment {_relative(exp.path)} --profile {prof.name}"
+                   + (f" --max-duration {max_duration_s:g}" if max_duration_s is not None else "")}
     data["run"]["robot_steps_per_s"] = round(data["run"]["robot_steps"] / max(wall, 1e-9), 0)
     data["deviations"] = deviations_for(prof.name)
     summary = derive(data)
@@ -373,7 +374,8 @@ def collect(exp: Experiment, by_setting, history=None) -> dict:
             curve = np.median(moving_average(b.nas), axis=0)
             k = steady_state_index(curve)
             duration = float(b.setup.duration_s)
-            third, last = quarter_means(b.nas)
+            # fewer than 4 samples have no quarters: the drift is then not computed
+            third, last = quarter_means(b.nas) if b.nas.shape[1] >= 4 else (None, None)
             entry = {
                 "algo": b.setup.algo,
                 "steady_trials": [round(float(v), 6) for v in nas_final(b.nas)],
@@ -382,8 +384,8 @@ def collect(exp: Experiment, by_setting, history=None) -> dict:
                 "steady_state_s": None if k is None else float(times[k]),
                 "duration_s": duration,
                 "final_smoothed_median": round(float(curve[-1]), 6),
-                "third_quarter_trials": [round(float(v), 6) for v in third],
-                "last_quarter_trials": [round(float(v), 6) for v in last],
+                "third_quarter_trials": None if third is None else [round(float(v), 6) for v in third],
+                "last_quarter_trials": None if last is None else [round(float(v), 6) for v in last],
                 "nas_digest_trials": _trial_digests(b.nas),
             }
             if b.result is not None and b.result.run_state is not None:
@@ -416,6 +418,12 @@ def _r(v, nd=4):
 def _derive_drift_and_learning(a: dict, rng: np.random.Generator, tolerance: float) -> None:
     """A row's drift (last quarter - third quarter, per trial; mean over trials with its
     bootstrap 95 % interval), whether it is flat, and the median learning counts."""
+    for key, trials in (("q_updates_median", "q_updates_per_robot_trials"),
+                        ("actions_median", "actions_per_robot_trials")):
+        a[key] = _r(np.median(a[trials]), 3) if a.get(trials) else None
+    if a.get("third_quarter_trials") is None:  # a run of fewer than 4 samples
+        a["drift"], a["drift_ci"], a["level"], a["flat"] = None, [None, None], None, False
+        return
     third = np.asarray(a["third_quarter_trials"], dtype=np.float64)
     last = np.asarray(a["last_quarter_trials"], dtype=np.float64)
     d = last - third
@@ -424,19 +432,17 @@ def _derive_drift_and_learning(a: dict, rng: np.random.Generator, tolerance: flo
     a["drift"], a["drift_ci"], a["level"] = _r(d.mean()), [_r(lo), _r(hi)], _r(level)
     band = tolerance * abs(level)
     a["flat"] = bool(level > 0 and -band <= lo and hi <= band)
-    for key, trials in (("q_updates_median", "q_updates_per_robot_trials"),
-                        ("actions_median", "actions_per_robot_trials")):
-        a[key] = _r(np.median(a[trials]), 3) if a.get(trials) else None
 
 
 def _degenerate(x: dict, y: dict) -> dict | None:
     """Why a comparison of two learning algorithms cannot show anything, or None: their trials
-    are the very same runs (every trial's NAS series equal), and/or no robot learned (median
-    Q-table updates per robot 0)."""
+    are the very same runs (every trial's NAS series equal), and/or no robot of one of them
+    learned anything (no Q-table update in any trial)."""
     dx, dy = x.get("nas_digest_trials"), y.get("nas_digest_trials")
     same = int(sum(p == q for p, q in zip(dx or [], dy or [])))
     identical = bool(dx) and dx == dy
-    unlearned = [a["algo"] for a in (x, y) if a.get("q_updates_median") == 0]
+    unlearned = [a["algo"] for a in (x, y)
+                 if a.get("q_updates_per_robot_trials") and max(a["q_updates_per_robot_trials"]) == 0]
     if not identical and not unlearned:
         return None
     return {"identical_trials": same, "trials": len(dx or []), "identical": identical,
@@ -574,7 +580,7 @@ def render_report(summary: dict) -> str:
                  f"max_duration_s = {cap:,.0f} s, until no setting qualifies; settings with "
                  f"extend = false keep their length. {n_ext} of {len(summary['settings'])} "
                  "settings were extended."
-                 if cap > summary["duration_s"] else
+                 if n_ext or cap > summary["duration_s"] else
                  f"max_duration_s = {cap:,.0f} s: no setting is extended."), ""]
     if run:
         L += [f"Wall time {run['wall_s']} s for {run['robot_steps']:,} robot-steps "
@@ -591,7 +597,7 @@ def render_report(summary: dict) -> str:
              f"*flat* when that interval lies within ±{summary['flat_tolerance'] * 100:.0f} % of the level "
              "(the mean NAS of the last quarter). A comparison is *degenerate* when the two "
              "algorithms' trials are the very same runs (every trial's NAS series equal) or no "
-             "robot of one of them learned anything (median Q-table updates per robot 0): it "
+             "robot of one of them learned anything (no Q-table update in any trial): it "
              "cannot show a difference. " if v3 else
              "*not settled* and needs a longer run. ")
           + "SRLA − RLA: difference of the trial means of "
@@ -737,7 +743,8 @@ def _degenerate_text(c: dict, s: dict) -> str:
         f"{by[k]['actions_median']:,.1f} actions"
         for k in (c["a"], c["b"]) if by[k].get("q_updates_median") is not None)
     if g["no_learning"]:
-        why.append(f"nothing learned (median per robot: {counts})")
+        why.append(f"nothing learned by {', '.join(k.upper() for k in g['no_learning'])} "
+                   f"(no Q-table update in any trial; median per robot: {counts})")
     elif counts:
         why.append(f"median per robot: {counts}")
     return "**degenerate**: " + "; ".join(why)
@@ -762,7 +769,7 @@ def _settling_v3(summary: dict) -> list[str]:
     L = [f"{len(settled)} of {len(rows)} rows are settled."]
     # the band test on a run no longer than the smoothing window is a test of a running mean
     short = [r for r in rows
-             if r[1]["duration_s"] / float(summary["nas_period_s"]) <= SMOOTH_SAMPLES + 1e-9]
+             if math.floor(r[1]["duration_s"] / float(summary["nas_period_s"]) + 1e-9) <= SMOOTH_SAMPLES]
     if short:
         L.append(f"{len(short)} row{'s' if len(short) != 1 else ''} ran no longer than the moving "
                  f"average's window ({SMOOTH_SAMPLES} samples = "
@@ -798,7 +805,8 @@ def merge_dirs(parts: list[Path], out: Path, file: str | None = None) -> dict:
     loaded = [json.loads((Path(p) / "results.json").read_text()) for p in parts]
     first = loaded[0]
     for other in loaded[1:]:
-        for key in ("profile", "trials", "seed", "dt_s", "nas_period_s", "experiment"):
+        for key in ("version", "profile", "trials", "seed", "dt_s", "nas_period_s", "experiment",
+                    "max_duration_s", "extend_factor", "flat_tolerance", "settled_before_fraction"):
             if other.get(key) != first.get(key):
                 raise ValueError(f"cannot merge: {key} differs ({first.get(key)!r} vs {other.get(key)!r})")
     raw = _raw_part(first)

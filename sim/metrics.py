@@ -67,7 +67,8 @@ def nas_final(nas, fraction: float = FINAL_FRACTION) -> np.ndarray:
 
 def quarter_means(nas) -> tuple[np.ndarray, np.ndarray]:
     """Per trial: mean raw NAS over the third quarter of the samples and over the last quarter
-    (sample k of n is in quarter floor(4 k / n)); nas: trials x samples, at least 4 samples."""
+    (quarter q holds samples floor(q n / 4) <= k < floor((q + 1) n / 4), so the third quarter
+    is [n // 2, 3 n // 4) and the last [3 n // 4, n)); nas: trials x samples, at least 4 samples."""
     x = np.atleast_2d(np.asarray(nas, dtype=np.float64))
     n = x.shape[1]
     if n < 4:

@@ -17,6 +17,7 @@ from kobot.emulator.world_config import WorldConfig
 from kobot.sim.cli import make_setups
 from kobot.sim.engine import SimSetup, simulate
 from kobot.sim.experiment import (
+    _degenerate,
     check_dir,
     collect,
     derive,
@@ -108,6 +109,36 @@ def test_a_run_no_longer_than_the_smoothing_window_is_said_to_make_the_band_test
     _, _, quiet_long = _curves()
     summary = derive(collect(exp, [[_batch(quiet_long, 200_000.0)]] * 4))
     assert "no longer than the moving average's window" not in render_report(summary)
+
+
+def test_a_run_too_short_for_quarters_is_reported_without_drift_not_refused(tmp_path):
+    # 3 samples (30 s): a valid file; the report must come out, with no drift and nothing flat
+    exp = _experiment(tmp_path)
+    nas = np.full((20, 3), 0.4)
+    summary = derive(collect(exp, [[_batch(nas, 30.0)]] * 4))
+    row = summary["settings"][0]["algos"][0]
+    assert row["drift"] is None and row["flat"] is False
+    assert "| dip | " in render_report(summary)
+
+
+def test_the_extension_sentence_follows_what_happened_not_the_cap(tmp_path):
+    exp = _experiment(tmp_path, max_duration="200000")
+    _, rising, _ = _curves()
+    data = collect(exp, [[_batch(rising, 200_000.0)]] * 4, [[100_000.0, 200_000.0]] * 4)
+    report = render_report(derive(data))
+    assert "no setting is extended" not in report and "4 of 4 settings were extended" in report
+
+
+def test_nothing_learned_is_claimed_only_when_no_trial_updated_a_q_table():
+    row = {"algo": "rla", "nas_digest_trials": ["a", "b", "c"], "q_updates_median": 0.0}
+    other = {"algo": "srla", "nas_digest_trials": ["d", "e", "f"], "q_updates_median": 0.0}
+    # most trials learned nothing, one did: not "nothing learned", and not degenerate
+    row["q_updates_per_robot_trials"] = [0.0, 0.0, 2.5]
+    other["q_updates_per_robot_trials"] = [0.0, 3.0, 0.0]
+    assert _degenerate(row, other) is None
+    # no update anywhere in one of them: degenerate, and it names that one
+    row["q_updates_per_robot_trials"] = [0.0, 0.0, 0.0]
+    assert _degenerate(row, other)["no_learning"] == ["rla"]
 
 
 # ------------------------------------------------------------------ end to end, small and fast
@@ -248,11 +279,16 @@ def test_the_report_calls_a5b_degenerate_with_its_numbers_and_a5_a_comparison(tm
     srla = next(a for a in a5b["algos"] if a["algo"] == "srla")
     assert srla["merges_median"] > 0                     # they met and exchanged ...
     deg = a5b["comparisons"][0]["degenerate"]             # ... tables with nothing in them
-    assert deg["identical"] and deg["identical_trials"] == 3 and set(deg["no_learning"]) == {"srla", "rla"}
+    assert deg["identical"] and deg["identical_trials"] == 3
+    # held off the walls, the robots almost never see a landmark: at most a stray update or so
+    for a in a5b["algos"]:
+        assert max(a["q_updates_per_robot_trials"]) <= 1.0 and a["q_updates_median"] == 0
     assert by["A5 meeting range 0.3 m"]["comparisons"][0]["degenerate"] is None
     report = (out / "report.md").read_text()
     row = next(line for line in report.splitlines() if line.startswith("| A5b ") and "degenerate" in line)
     assert "SRLA and RLA trials identical (3 of 3 NAS series equal)" in row
-    assert "nothing learned (median per robot: SRLA 0.0 Q-table updates" in row
+    # "nothing learned" only when no trial updated at all; otherwise the counts are given
+    assert ("nothing learned by" in row) == (deg["no_learning"] != [])
+    assert "median per robot: SRLA 0.0 Q-table updates" in row
     assert "no difference shown" not in row
     assert "1 is degenerate (no comparison possible)" in report

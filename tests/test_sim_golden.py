@@ -30,6 +30,9 @@ def test_every_short_case_gives_the_recorded_digests_compiled_and_interpreted():
 
 
 def test_the_cases_reach_the_solvers_fallback_and_the_q_table_exchange():
+    """A check of the recorded file, not of the code: the digests would lock nothing about the
+    jam fallback or the Q-table exchange if no recorded case reached them. (The long cases are
+    re-run by `python tests/sim_golden.py`, not here.)"""
     want = json.loads(sim_golden.GOLDEN_FILE.read_text())
     jams = [k for k in want if k.startswith("jam/")]
     assert jams and all(want[k]["sent_back_total"] > 0 for k in jams)
