@@ -665,7 +665,7 @@ def render_report(summary: dict) -> str:
     L += [""]
     if n_cmp:
         L.append(f"Of {n_cmp} setting{'s' if n_cmp != 1 else ''}, SRLA is higher in {n_srla} (95 % interval above 0 and "
-                 f"p < {ALPHA_LEVEL}), RLA is higher in {n_rla}, and {n_none} show no difference"
+                 f"p < {ALPHA_LEVEL}), RLA is higher in {n_rla}, and {n_none} show{'s' if n_none == 1 else ''} no difference"
                  + (f"; {n_deg} {'is' if n_deg == 1 else 'are'} degenerate (no comparison possible)."
                     if n_deg else "."))
         t = summary.get("trend")
