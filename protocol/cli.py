@@ -35,7 +35,14 @@ def _generate(args) -> int:
               "generate in a source checkout (`make generate`) and rebuild the wheel",
               file=sys.stderr)
         return 2
-    written = write_all()
+    from .constants import ConstantsError
+    from .spec import SpecError
+
+    try:
+        written = write_all()
+    except (SpecError, ConstantsError) as exc:  # nothing is written before the specs load
+        print(f"kobot protocol generate: {exc}; fix the spec and run it again", file=sys.stderr)
+        return 2
     for path in written:
         print(f"wrote {path}")
     if not written:
@@ -44,13 +51,14 @@ def _generate(args) -> int:
 
 
 def _check(args) -> int:
+    from .constants import ConstantsError
     from .generate import C_DIR, stale
     from .spec import SpecError
 
     checkout = _checkout_root()
     try:
         problems = stale()
-    except SpecError as exc:
+    except (SpecError, ConstantsError) as exc:
         print(f"kobot protocol check: {exc}", file=sys.stderr)
         return 1
     if checkout is None:

@@ -71,3 +71,23 @@ def test_every_generated_file_says_it_is_generated():
 def test_docs_state_the_bus_time_of_a_control_cycle():
     text = (generate.DOC_DIR / "llc.md").read_text()
     assert "per cycle" in text and "bus load" in text
+
+
+def test_a_badly_named_constant_is_one_line_exit_2_and_nothing_is_written(tmp_path, monkeypatch, capsys):
+    import kobot.protocol.constants as constants_mod
+    from kobot.cli.main import main as kobot_main
+    from kobot.protocol import generate as generate_mod
+
+    bad = tmp_path / "robot.toml"
+    bad.write_text(constants_mod.ROBOT_SPEC.read_text().replace("[constants.axle_m]", "[constants.axle]"))
+    real_load = constants_mod.load
+    monkeypatch.setattr(constants_mod, "load", lambda path=bad: real_load(path))
+    written = []
+    monkeypatch.setattr(generate_mod.Path, "write_text",
+                        lambda self, *a, **k: written.append(self), raising=True)
+    assert kobot_main(["protocol", "generate"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "'axle'" in err[0] and "must end with its unit" in err[0]
+    assert "Traceback" not in err[0] and written == []
+    assert kobot_main(["protocol", "check"]) == 1
+    assert "'axle'" in capsys.readouterr().err
