@@ -46,6 +46,11 @@ log = logging.getLogger("kobot.run")
 _arena = argtypes.arena
 
 
+
+#: printed side of the lab's ArUco landmarks, m, and the distance beyond which markers are ignored
+MARKER_LENGTH_M = 0.10
+CAMERA_RANGE_M = 0.5
+
 def _positive(kind, what="a number", unit=""):
     return argtypes.number(kind, what=what, unit=unit, above=0)
 
@@ -130,20 +135,23 @@ def register(subparsers) -> None:
                           "swarm.supervision_port; 0 = any free port, for several robots on one "
                           "machine)")
     cam = p.add_argument_group("camera (LBA, RLA, SRLA on a robot)")
-    cam.add_argument("--camera", type=_camera, default="auto", metavar="SPEC",
+    cam.add_argument("--camera", type=_camera, default=None, metavar="SPEC",
                      help="where frames come from: picamera2[:N] (the Pi camera), opencv:N or "
                           "opencv:/dev/videoN (V4L2), file:PATH (a video or an image folder, "
                           "for replays), or auto (default: picamera2 when it is installed, "
-                          "else opencv:0)")
-    cam.add_argument("--marker-length-m", type=_positive(float, "a length", "m"), default=0.10,
+                          "else opencv:0); not with --emulate, whose robots see the emulated "
+                          "arena")
+    cam.add_argument("--marker-length-m", type=_positive(float, "a length", "m"), default=None,
                      metavar="M",
-                     help="printed side of the landmarks' ArUco markers, m (default 0.10)")
+                     help=f"printed side of the landmarks' ArUco markers, m (default "
+                          f"{MARKER_LENGTH_M:g}); not with --emulate, whose camera sees no image")
     cam.add_argument("--landmark-ids", type=_int_list, default=None, metavar="ID,ID,...",
                      help="ArUco IDs of the landmarks, in landmark order (default 0..n-1); "
                           "with --emulate, the IDs the emulated arena's markers carry (6)")
-    cam.add_argument("--camera-range-m", type=_positive(float, "a distance", "m"), default=0.5,
+    cam.add_argument("--camera-range-m", type=_positive(float, "a distance", "m"), default=None,
                      metavar="M",
-                     help="markers farther than this are ignored (default 0.5, the lab's)")
+                     help=f"markers farther than this are ignored (default {CAMERA_RANGE_M:g}, the "
+                          "lab's); with --emulate, the emulated camera's range")
     emu = p.add_argument_group("emulation (--emulate)")
     emu.add_argument("--emulate", action="store_true",
                      help="run N controllers against N emulated robots in virtual time")
@@ -247,11 +255,20 @@ def run_emulate(args) -> int:
         for option, folder in (("--state-dir", args.state_dir), ("--log-dir", args.log_dir)):
             if folder:
                 argtypes.check_writable_dir(folder, option)
-        world = emulator_world_config(args.arena[0], args.arena[1], args.cue_radius)
+        # the emulated robots see the emulated arena: no frames, no printed markers
+        for option, value in (("--camera", args.camera), ("--marker-length-m", args.marker_length_m)):
+            if value is not None:
+                raise UsageError(f"{option}: the emulated robots' camera reports the emulated "
+                                 f"arena's markers directly (no frames); drop {option} with "
+                                 "--emulate (--camera-range-m and --landmark-ids apply)")
+        overrides = {}
+        if args.camera_range_m is not None:  # the emulated camera's range
+            overrides["camera_range_m"] = args.camera_range_m
+        world = emulator_world_config(args.arena[0], args.arena[1], args.cue_radius, **overrides)
         if args.landmark_ids is not None:  # the IDs printed on the emulated arena's markers
             world = emulator_world_config(args.arena[0], args.arena[1], args.cue_radius,
                                           landmark_ids=_emulated_landmark_ids(
-                                              args.landmark_ids, world.n_landmarks))
+                                              args.landmark_ids, world.n_landmarks), **overrides)
         params = _behaviour_params(args, world.n_landmarks)
         faults = None
         if args.faults:
@@ -535,9 +552,12 @@ def _open_camera(args, cfg, params):
         raise ValueError(f"{args.algo} needs the camera: set files.camera_calibration in "
                          f"{args.config} (docs/robot.md, 'Calibrating the camera')")
     ids = args.landmark_ids or tuple(range(params.n_landmarks))
-    detector = LandmarkDetector(CameraIntrinsics.load(cfg.camera_calibration_path),
-                                args.marker_length_m, ids, max_distance_m=args.camera_range_m)
-    spec = parse_camera_spec(args.camera) if isinstance(args.camera, str) else args.camera
+    detector = LandmarkDetector(
+        CameraIntrinsics.load(cfg.camera_calibration_path),
+        MARKER_LENGTH_M if args.marker_length_m is None else args.marker_length_m, ids,
+        max_distance_m=CAMERA_RANGE_M if args.camera_range_m is None else args.camera_range_m)
+    camera_arg = "auto" if args.camera is None else args.camera
+    spec = parse_camera_spec(camera_arg) if isinstance(camera_arg, str) else camera_arg
     try:
         source = open_camera(spec, size_px=detector.intrinsics.image_size_px)
     except CameraError as exc:

@@ -57,6 +57,28 @@ def test_emulated_run_puts_the_given_landmark_ids_on_the_arenas_markers(monkeypa
     assert tuple(lm.aruco_id for lm in seen["world"].landmark_list()) == LANDMARK_IDS
 
 
+def test_emulated_run_gives_its_camera_the_given_range_and_keeps_the_ids(monkeypatch, capsys):
+    from kobot.emulator import emulated_run
+
+    seen = {}
+
+    def capture(algo, n_robots, world, **kw):
+        seen["world"] = world
+        return real(algo, n_robots, world=world, **kw)
+
+    real = emulated_run.run_emulated
+    monkeypatch.setattr(emulated_run, "run_emulated", capture)
+    assert cli.main(["run", "--emulate", "--robots", "1", "--algo", "rla", "--duration", "10",
+                     "--camera-range-m", "0.3", "--landmark-ids", ",".join(map(str, LANDMARK_IDS)),
+                     "--json"]) == 0
+    assert seen["world"].camera_range_m == 0.3
+    assert tuple(lm.aruco_id for lm in seen["world"].landmark_list()) == LANDMARK_IDS
+    # without the option the emulated camera keeps the lab's 0.5 m
+    assert cli.main(["run", "--emulate", "--robots", "1", "--algo", "rla", "--duration", "10",
+                     "--json"]) == 0
+    assert seen["world"].camera_range_m == 0.5
+
+
 def test_emulated_rla_finds_landmarks_that_carry_the_given_ids(tmp_path, capsys):
     """The controllers look for the IDs the markers carry: landmarks are seen and learnt on."""
     logs = tmp_path / "logs"
