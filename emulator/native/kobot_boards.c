@@ -116,24 +116,6 @@ void kb_transfer(kb_swarm_t *sw, uint32_t i, uint32_t b, const uint8_t *write, u
     kobot_regfile_stop(rf);
 }
 
-/* A whole transaction: START, write (pointer + data) if nw, repeated START and read if nr, STOP. */
-void kb_transaction(kb_swarm_t *sw, uint32_t i, uint32_t b, const uint8_t *w, uint32_t nw,
-                    uint8_t *r, uint32_t nr)
-{
-    kobot_regfile_t *rf = rf_of(sw, i, b);
-    if (nw) {
-        kobot_regfile_start_write(rf);
-        for (uint32_t k = 0; k < nw; k++)
-            kobot_regfile_rx(rf, w[k]);
-    }
-    if (nr) {
-        kobot_regfile_start_read(rf);
-        for (uint32_t k = 0; k < nr; k++)
-            r[k] = kobot_regfile_tx(rf);
-    }
-    kobot_regfile_stop(rf);
-}
-
 int kb_device_write(kb_swarm_t *sw, uint32_t i, uint32_t b, uint16_t offset, const uint8_t *data,
                     uint32_t n)
 {
