@@ -33,6 +33,7 @@ from pathlib import Path
 from kobot.controller import argtypes
 from kobot.controller.argtypes import HardwareError, UsageError
 from kobot.controller.behaviours.algorithms import ALGO_NAMES, algorithm
+from kobot.protocol.generated.robot import LANDMARK_DETECTION_RANGE_M, LANDMARK_MARKER_LENGTH_M
 
 EXIT_USAGE = 2
 EXIT_BOARD_FAILURE = 3
@@ -46,10 +47,6 @@ log = logging.getLogger("kobot.run")
 _arena = argtypes.arena
 
 
-
-#: printed side of the lab's ArUco landmarks, m, and the distance beyond which markers are ignored
-MARKER_LENGTH_M = 0.10
-CAMERA_RANGE_M = 0.5
 
 def _positive(kind, what="a number", unit=""):
     return argtypes.number(kind, what=what, unit=unit, above=0)
@@ -144,14 +141,16 @@ def register(subparsers) -> None:
     cam.add_argument("--marker-length-m", type=_positive(float, "a length", "m"), default=None,
                      metavar="M",
                      help=f"printed side of the landmarks' ArUco markers, m (default "
-                          f"{MARKER_LENGTH_M:g}); not with --emulate, whose camera sees no image")
+                          f"{LANDMARK_MARKER_LENGTH_M:g}, the lab's); not with --emulate, whose "
+                          "camera sees no image")
     cam.add_argument("--landmark-ids", type=_int_list, default=None, metavar="ID,ID,...",
                      help="ArUco IDs of the landmarks, in landmark order (default 0..n-1); "
                           "with --emulate, the IDs the emulated arena's markers carry (6)")
     cam.add_argument("--camera-range-m", type=_positive(float, "a distance", "m"), default=None,
                      metavar="M",
-                     help=f"markers farther than this are ignored (default {CAMERA_RANGE_M:g}, the "
-                          "lab's); with --emulate, the emulated camera's range")
+                     help=f"markers farther than this are ignored (default "
+                          f"{LANDMARK_DETECTION_RANGE_M:g}, the lab's); with --emulate, the "
+                          "emulated camera's range")
     emu = p.add_argument_group("emulation (--emulate)")
     emu.add_argument("--emulate", action="store_true",
                      help="run N controllers against N emulated robots in virtual time")
@@ -554,8 +553,8 @@ def _open_camera(args, cfg, params):
     ids = args.landmark_ids or tuple(range(params.n_landmarks))
     detector = LandmarkDetector(
         CameraIntrinsics.load(cfg.camera_calibration_path),
-        MARKER_LENGTH_M if args.marker_length_m is None else args.marker_length_m, ids,
-        max_distance_m=CAMERA_RANGE_M if args.camera_range_m is None else args.camera_range_m)
+        LANDMARK_MARKER_LENGTH_M if args.marker_length_m is None else args.marker_length_m, ids,
+        max_distance_m=LANDMARK_DETECTION_RANGE_M if args.camera_range_m is None else args.camera_range_m)
     camera_arg = "auto" if args.camera is None else args.camera
     spec = parse_camera_spec(camera_arg) if isinstance(camera_arg, str) else camera_arg
     try:

@@ -150,12 +150,12 @@ LINK_CAUSES = frozenset({"link_lost", "timeout"})
 FAILURE_CAUSES = ("link_lost", "timeout", "io", "crc", "verify", "command_not_taken",
                   "board_write_rejected", "board_reset", "identity", "reconfigure")
 
-# The class codes of the RnB map and the behaviours' observation layout are separate namespaces;
-# NO_DATA (a dead ranging sensor) is nothing seen, for the behaviours.
 # status masks, made once (an enum Flag's | costs more than the rest of a status check)
 _LLC_REFUSED = int(llc_map.Status.CRC_ERROR | llc_map.Status.WRITE_REJECTED)
 _LLC_CMD_TIMEOUT = int(llc_map.Status.CMD_TIMEOUT)
 _RNB_REFUSED = int(rnb_map.Status.CRC_ERROR | rnb_map.Status.WRITE_REJECTED)
+# The class codes of the RnB map and the behaviours' observation layout are separate namespaces;
+# NO_DATA (a dead ranging sensor) is nothing seen, for the behaviours.
 _RNB_CLASS = {int(rnb_map.SectorClass.NONE): RNB_CLASS_NONE,
               int(rnb_map.SectorClass.OBSTACLE): RNB_CLASS_OBSTACLE,
               int(rnb_map.SectorClass.ROBOT): RNB_CLASS_ROBOT,

@@ -46,7 +46,8 @@ def emulator_world_config(arena_width_m: float = 1.4, arena_height_m: float = 2.
     track_speed_max_m_s, 0.12 m/s on the 5 V supply, as the motor models), and odometry
     integrates the encoders (pushes are not seen)."""
     base = dict(arena_width_m=arena_width_m, arena_height_m=arena_height_m,
-                cue_radius_m=cue_radius_m, rnb_max_range_m=0.2, camera_range_m=0.5,
+                cue_radius_m=cue_radius_m, rnb_max_range_m=0.2,
+                camera_range_m=robot.LANDMARK_DETECTION_RANGE_M,
                 camera_fov_rad=math.radians(62.2),
                 track_speed_limit_m_s=robot.TRACK_SPEED_MAX_M_S, odometry_ideal=False)
     base.update(overrides)

@@ -41,33 +41,29 @@ def test_emulated_run_without_json_prints_nas_over_time(capsys):
 LANDMARK_IDS = (10, 11, 12, 13, 14, 15)
 
 
-def test_emulated_run_puts_the_given_landmark_ids_on_the_arenas_markers(monkeypatch, capsys):
+@pytest.fixture
+def seen(monkeypatch):
+    """What `kobot run --emulate` handed the emulator: seen["world"], the emulated world."""
     from kobot.emulator import emulated_run
 
     seen = {}
+    real = emulated_run.run_emulated
 
     def capture(algo, n_robots, world, **kw):
         seen["world"] = world
         return real(algo, n_robots, world=world, **kw)
 
-    real = emulated_run.run_emulated
     monkeypatch.setattr(emulated_run, "run_emulated", capture)
+    return seen
+
+
+def test_emulated_run_puts_the_given_landmark_ids_on_the_arenas_markers(seen, capsys):
     assert cli.main(["run", "--emulate", "--robots", "1", "--algo", "rla", "--duration", "10",
                      "--landmark-ids", ",".join(map(str, LANDMARK_IDS)), "--json"]) == 0
     assert tuple(lm.aruco_id for lm in seen["world"].landmark_list()) == LANDMARK_IDS
 
 
-def test_emulated_run_gives_its_camera_the_given_range_and_keeps_the_ids(monkeypatch, capsys):
-    from kobot.emulator import emulated_run
-
-    seen = {}
-
-    def capture(algo, n_robots, world, **kw):
-        seen["world"] = world
-        return real(algo, n_robots, world=world, **kw)
-
-    real = emulated_run.run_emulated
-    monkeypatch.setattr(emulated_run, "run_emulated", capture)
+def test_emulated_run_gives_its_camera_the_given_range_and_keeps_the_ids(seen, capsys):
     assert cli.main(["run", "--emulate", "--robots", "1", "--algo", "rla", "--duration", "10",
                      "--camera-range-m", "0.3", "--landmark-ids", ",".join(map(str, LANDMARK_IDS)),
                      "--json"]) == 0

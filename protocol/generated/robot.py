@@ -15,6 +15,8 @@ RNB_RANGE_NEAREST_MM = 1  # the smallest range the RnB range registers report: a
 INA219_I2C_ADDRESS = 0x41  # 7-bit I2C address of the INA219 battery monitor on the Pi's bus (A0 strapped high; 0x40 is the PCA9685's)
 PCA9685_I2C_ADDRESS = 0x40  # 7-bit I2C address of the PCA9685 servo controller (gripper) on the Pi's bus (its default, all address pins low)
 LLC_CONTROL_PERIOD_MS = 20  # period of the LLC's speed loop (50 Hz)
+LANDMARK_DETECTION_RANGE_M = 0.5  # ArUco landmarks farther than this from the Pi camera are ignored (kobot run's --camera-range-m default; the emulated camera's range)
+LANDMARK_MARKER_LENGTH_M = 0.05  # printed side of a landmark's ArUco marker, the black square (kobot run's --marker-length-m default)
 
 SOURCES = {
     "WHEEL_RADIUS_M": "shared/docs/kobot-t.md, drive figures (18.25 mm)",
@@ -29,4 +31,6 @@ SOURCES = {
     "INA219_I2C_ADDRESS": "the Kobot-T power board",
     "PCA9685_I2C_ADDRESS": "PCA9685 datasheet, section 7.1 (1 A5 A4 A3 A2 A1 A0, all low)",
     "LLC_CONTROL_PERIOD_MS": "shared/docs/kobot-t.md, LLC: PID at 50 Hz",
+    "LANDMARK_DETECTION_RANGE_M": "shared/docs/kobot-t.md, the lab's package: ArUco detection range 0.5 m",
+    "LANDMARK_MARKER_LENGTH_M": "github cemoke/kobot, src/scripts/sub_system/aruco_detector.py: marker_len = 0.05 m",
 }

@@ -30,5 +30,9 @@
 #define KOBOT_PCA9685_I2C_ADDRESS 0x40u
 /* period of the LLC's speed loop (50 Hz) (shared/docs/kobot-t.md, LLC: PID at 50 Hz) */
 #define KOBOT_LLC_CONTROL_PERIOD_MS 20u
+/* ArUco landmarks farther than this from the Pi camera are ignored (kobot run's --camera-range-m default; the emulated camera's range) (shared/docs/kobot-t.md, the lab's package: ArUco detection range 0.5 m) */
+#define KOBOT_LANDMARK_DETECTION_RANGE_M 0.5f
+/* printed side of a landmark's ArUco marker, the black square (kobot run's --marker-length-m default) (github cemoke/kobot, src/scripts/sub_system/aruco_detector.py: marker_len = 0.05 m) */
+#define KOBOT_LANDMARK_MARKER_LENGTH_M 0.05f
 
 #endif /* KOBOT_ROBOT_H */
