@@ -94,6 +94,8 @@ def sim_cases():
                         ("numba", "python")))
     # the reference simulator's mechanics (issue 19): the profiles that use them, each algorithm,
     # quiet, the small and the large setting (rla-reference as it is now, not the frozen copy)
+    # (re-recorded when those three profiles took the simulator's per-pair meeting flags, R16:
+    # a deliberate change of the profiles; every other case kept its digest)
     for label, profile in (("thesis-code", "thesis-code"), ("thesis-cases", "thesis-cases"),
                            ("rla-reference-mechanics", "rla-reference-now")):
         for algo in ALGOS:

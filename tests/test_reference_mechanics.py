@@ -309,3 +309,66 @@ def test_the_reference_mechanics_run_identically_compiled_and_interpreted(profil
     assert np.array_equal(a.nas, b.nas) and np.array_equal(a.final_world, b.final_world)
     assert np.array_equal(a.run_state.q, b.run_state.q, equal_nan=True)
     assert np.array_equal(a.merges, b.merges)
+
+
+# --------------------------------------------------------------- per-pair meeting flags (R16)
+def _meet_off_cue(params, partner_id=2):
+    """A walking robot meets `partner_id` ahead of it off the cue at t = 10 s (turns, moves on)."""
+    state, cmd, q = new_state(), new_command(), np.zeros((1, 1))
+    behaviour_step(algo_code("beeclust"), state, q, params,
+                   observe(t_s=10.0, sectors={0: (0.1, partner_id)}), draws(angle=0.5), cmd)
+    assert int(state[L.STATE_MODE]) == L.MODE_WALK and cmd[L.CMD_V_M_S] > 0
+    return state, q
+
+
+def test_with_pair_flags_a_robot_that_just_turned_from_one_robot_meets_a_third_on_the_next_step():
+    params = reference_params().to_array()
+    assert params[L.PARAM_ENCOUNTER_PAIR_FLAGS] == 1.0  # on in thesis-code
+    state, q = _meet_off_cue(params)
+    cmd = new_command()
+    # next step: the robot it met (2) is still ahead, a third one (5) to its left
+    behaviour_step(algo_code("beeclust"), state, q, params,
+                   observe(t_s=10.0 + DT_S, sectors={0: (0.05, 2), 2: (0.1, 5)}), draws(angle=0.5), cmd)
+    # robot 5 is met (the nearer robot 2 is not): turned away from it, 90 + 180 deg
+    assert cmd[L.CMD_OMEGA_RAD_S] * DT_S == pytest.approx(-math.pi / 2)
+    assert state[L.STATE_PAIR_ID] == 5.0
+    # robot 2 alone on that step is not met: the robot walks straight on
+    state, q = _meet_off_cue(params)
+    cmd = new_command()
+    behaviour_step(algo_code("beeclust"), state, q, params,
+                   observe(t_s=10.0 + DT_S, sectors={0: (0.05, 2)}), draws(angle=0.5), cmd)
+    assert cmd[L.CMD_OMEGA_RAD_S] == 0.0 and state[L.STATE_PAIR_ID] == 2.0
+    # and two steps after the meeting the flag is clear: robot 2 is met again
+    behaviour_step(algo_code("beeclust"), state, q, params,
+                   observe(t_s=10.0 + 2 * DT_S, sectors={0: (0.05, 2)}), draws(angle=0.5), cmd)
+    assert abs(cmd[L.CMD_OMEGA_RAD_S] * DT_S) == pytest.approx(math.pi)
+
+
+def test_without_pair_flags_a_robot_meets_nobody_on_the_step_after_a_meeting():
+    params = reference_params(encounter_pair_flags=0.0).to_array()
+    state, q = _meet_off_cue(params)
+    cmd = new_command()
+    behaviour_step(algo_code("beeclust"), state, q, params,
+                   observe(t_s=10.0 + DT_S, sectors={0: (0.05, 2), 2: (0.1, 5)}), draws(angle=0.5), cmd)
+    assert cmd[L.CMD_OMEGA_RAD_S] == 0.0 and int(state[L.STATE_MODE]) == L.MODE_WALK
+
+
+@pytest.mark.parametrize("wait_steps, partner_met_next", [(236, False), (237, True)])
+def test_a_pair_that_waited_together_meets_again_after_the_wait_when_it_ended_an_odd_number_of_steps_after_the_meeting(
+        wait_steps, partner_met_next):
+    """In the simulator a pair waiting together re-meets every second step, so whether its flag is
+    set when the wait ends (and the partner is not met on the next step) is the wait's parity."""
+    params = reference_params().to_array()
+    state, cmd, q = new_state(), new_command(), np.zeros((1, 1))
+    t0 = 10.0
+    behaviour_step(algo_code("beeclust"), state, q, params,
+                   observe(t_s=t0, floor=200.0, sectors={0: (0.1, 3)}), draws(angle=0.5), cmd)
+    assert int(state[L.STATE_MODE]) == L.MODE_WAIT and state[L.STATE_PARTNER_ID] == 3.0
+    state[L.STATE_WAIT_UNTIL_S] = t0 + (wait_steps - 0.5) * DT_S  # this wait ends at step `wait_steps`
+    t_end = t0 + wait_steps * DT_S
+    behaviour_step(algo_code("beeclust"), state, q, params,
+                   observe(t_s=t_end, floor=200.0, sectors={0: (0.1, 3)}), draws(angle=0.5), cmd)
+    assert int(state[L.STATE_MODE]) == L.MODE_WALK and cmd[L.CMD_V_M_S] > 0
+    behaviour_step(algo_code("beeclust"), state, q, params,
+                   observe(t_s=t_end + DT_S, floor=200.0, sectors={4: (0.15, 3)}), draws(angle=0.5), cmd)
+    assert (int(state[L.STATE_MODE]) == L.MODE_WAIT) == partner_met_next

@@ -16,6 +16,7 @@ import pytest
 from kobot.controller.behaviours.encounter import nearest_robot_sector
 from kobot.controller.behaviours.layout import (
     N_RNB_SECTORS,
+    NO_ROBOT,
     OBS_RNB_CLASS,
     OBS_RNB_RANGE_M,
     RNB_CLASS_ROBOT,
@@ -98,7 +99,7 @@ def test_the_controller_never_meets_a_robot_that_has_left():
                 assert c.obs[OBS_RNB_RANGE_M + k] >= gap - LAG_M, (swarm.time_s, gap, k)
         swarm.advance(0.1)
     assert shell_gap_m(swarm) > 0.3
-    assert nearest_robot_sector(c.obs, math.inf) == -1
+    assert nearest_robot_sector(c.obs, math.inf, NO_ROBOT) == -1
 
 
 def test_a_robot_heard_beyond_ranging_reach_is_far_for_the_controller_never_touching():
@@ -114,8 +115,8 @@ def test_a_robot_heard_beyond_ranging_reach_is_far_for_the_controller_never_touc
     c._fill_rnb(tel)
     assert c.obs[OBS_RNB_CLASS + 2] == RNB_CLASS_ROBOT
     assert math.isinf(c.obs[OBS_RNB_RANGE_M + 2])
-    assert nearest_robot_sector(c.obs, 0.1) == -1  # not met as one touching
-    assert nearest_robot_sector(c.obs, math.inf) == 2  # with no range limit, a robot is a robot
+    assert nearest_robot_sector(c.obs, 0.1, NO_ROBOT) == -1  # not met as one touching
+    assert nearest_robot_sector(c.obs, math.inf, NO_ROBOT) == 2  # with no range limit, a robot is a robot
 
 
 @pytest.mark.parametrize("register_m, expected", [(0.0, math.inf), (0.001, 0.001), (0.2, 0.2)])

@@ -51,6 +51,8 @@ from .layout import (
     STATE_IGNORE_ROBOTS_UNTIL_S,
     STATE_MODE,
     STATE_ON_CUE_PREV,
+    STATE_PAIR_ID,
+    STATE_PAIR_UNTIL_S,
     STATE_PARTNER_ID,
 )
 from .learning import learning_free_step
@@ -69,7 +71,8 @@ def behaviour_step(algo_code, state, q, params, obs, rand, cmd):
         wait_blocked(state, obs, params)  # the move was not made: a forced wait
         mode = MODE_WAIT
     sector = robot_to_meet(obs, mode, obs[OBS_T_S], state[STATE_IGNORE_ROBOTS_UNTIL_S],
-                           params[PARAM_ENCOUNTER_RANGE_M], state[STATE_PARTNER_ID])
+                           params[PARAM_ENCOUNTER_RANGE_M], state[STATE_PARTNER_ID],
+                           state[STATE_PAIR_ID], state[STATE_PAIR_UNTIL_S])
     if social_active(mode, sector):
         social = social_step(state, obs, params, rand, cmd, sector)
         if mode == MODE_GOTO:

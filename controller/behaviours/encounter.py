@@ -6,7 +6,9 @@ turns to (its heading at the meeting) + phi_o + U[turn_min, turn_max], phi_o bei
 robot's bearing, and walks on. Off the cue it turns away the same way without waiting (the other
 robot is then just something in the way; the virtual force deliberately ignores robots).
 After a turn-away robots are not met again for the cooldown, so two robots that have just parted
-do not meet each other again while they are still in sensing range.
+do not meet each other again while they are still in sensing range; with encounter_pair_flags the
+cooldown holds for the pair only (the reference simulator's per-pair flags) and a third robot can
+be met on the next step.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from .layout import (
     MODE_WALK,
     N_RNB_SECTORS,
     NO_ROBOT,
+    OBS_DT_S,
     OBS_FLOOR,
     OBS_ODO_THETA_RAD,
     OBS_RNB_CLASS,
@@ -36,6 +39,7 @@ from .layout import (
     OBS_T_S,
     PARAM_CUE_THRESHOLD,
     PARAM_ENCOUNTER_COOLDOWN_S,
+    PARAM_ENCOUNTER_PAIR_FLAGS,
     PARAM_ENCOUNTER_RANGE_M,
     PARAM_GOTO_AIM_ONCE,
     PARAM_TURN_AND_MOVE,
@@ -53,6 +57,9 @@ from .layout import (
     STATE_IGNORE_ROBOTS_UNTIL_S,
     STATE_MODE,
     STATE_N_WAITS,
+    STATE_PAIR_ID,
+    STATE_PAIR_SINCE_S,
+    STATE_PAIR_UNTIL_S,
     STATE_PARTNER_ID,
     STATE_RESUME_GOTO,
     STATE_TURN_TARGET_RAD,
@@ -84,12 +91,15 @@ def wait_time_s(intensity, params):
 
 
 @hot_jitable
-def nearest_robot_sector(obs, encounter_range_m):
-    """Sector of the closest robot inside the encounter range, -1 when none."""
+def nearest_robot_sector(obs, encounter_range_m, skip_id):
+    """Sector of the closest robot inside the encounter range other than robot `skip_id` (NO_ROBOT:
+    none skipped), -1 when none."""
     best = -1
     best_range = encounter_range_m
     for k in range(N_RNB_SECTORS):
         if obs[OBS_RNB_CLASS + k] != RNB_CLASS_ROBOT:
+            continue
+        if skip_id != NO_ROBOT and obs[OBS_RNB_ID + k] == skip_id:
             continue
         r = obs[OBS_RNB_RANGE_M + k]
         if r <= best_range:
@@ -115,12 +125,42 @@ def start_turn(state, target_heading_rad, after_encounter):
 
 
 @jitable
+def set_pair_flag(state, obs, params, sector):
+    """encounter_pair_flags: the robot in `sector` was met now; the pair is not met again until
+    encounter_cooldown_s after the turn-away (pending, inf, until then)."""
+    if params[PARAM_ENCOUNTER_PAIR_FLAGS] != 0.0:
+        state[STATE_PAIR_ID] = obs[OBS_RNB_ID + sector]
+        state[STATE_PAIR_SINCE_S] = obs[OBS_T_S]
+        state[STATE_PAIR_UNTIL_S] = math.inf
+
+
+@jitable
+def pair_flag_at_wait_end(state, obs, params):
+    """encounter_pair_flags, a wait with a partner ends: in the simulator a pair waiting together
+    meets again every second step (its flag is cleared one step after it is set, H:360-386), so
+    the flag is set now when the partner is still in range and an even number of steps passed
+    since the meeting; then the pair is not met for encounter_cooldown_s after the turn-away."""
+    partner = state[STATE_PARTNER_ID]
+    if params[PARAM_ENCOUNTER_PAIR_FLAGS] == 0.0 or partner == NO_ROBOT:
+        return
+    in_range = False
+    for k in range(N_RNB_SECTORS):
+        if (obs[OBS_RNB_CLASS + k] == RNB_CLASS_ROBOT and obs[OBS_RNB_ID + k] == partner
+                and obs[OBS_RNB_RANGE_M + k] <= params[PARAM_ENCOUNTER_RANGE_M]):
+            in_range = True
+    steps = math.floor((obs[OBS_T_S] - state[STATE_PAIR_SINCE_S]) / obs[OBS_DT_S] + 0.5)
+    state[STATE_PAIR_ID] = partner
+    state[STATE_PAIR_UNTIL_S] = math.inf if in_range and steps % 2 == 0 else -math.inf
+
+
+@jitable
 def meet_robot(state, obs, params, rand, sector):
     """React to the robot in `sector`; True when the robot starts waiting on the cue."""
     turn = params[PARAM_TURN_MIN_RAD] + rand[RAND_ANGLE] * (
         params[PARAM_TURN_MAX_RAD] - params[PARAM_TURN_MIN_RAD]
     )
     start_turn(state, obs[OBS_ODO_THETA_RAD] + sector_bearing_rad(sector) + turn, True)
+    set_pair_flag(state, obs, params, sector)
     if on_cue(obs[OBS_FLOOR], params[PARAM_CUE_THRESHOLD]):
         state[STATE_MODE] = MODE_WAIT
         state[STATE_WAIT_UNTIL_S] = obs[OBS_T_S] + wait_time_s(obs[OBS_FLOOR], params)
@@ -187,6 +227,7 @@ def turn_away_step(state, obs, params, cmd, u_angle):
     t = obs[OBS_T_S]
     if int(state[STATE_MODE]) == MODE_WAIT:
         state[STATE_MODE] = MODE_TURN
+        pair_flag_at_wait_end(state, obs, params)
         state[STATE_PARTNER_ID] = NO_ROBOT
         if params[PARAM_TURN_AWAY_IN_RANGE] != 0.0:
             k = highest_id_robot_sector(obs, params[PARAM_ENCOUNTER_RANGE_M])
@@ -207,15 +248,22 @@ def turn_away_step(state, obs, params, cmd, u_angle):
             state[STATE_RESUME_GOTO] = 0.0
             state[STATE_MODE] = MODE_GOTO
         if state[STATE_IGNORE_ROBOTS_UNTIL_S] == math.inf:
-            state[STATE_IGNORE_ROBOTS_UNTIL_S] = t + params[PARAM_ENCOUNTER_COOLDOWN_S]
+            if params[PARAM_ENCOUNTER_PAIR_FLAGS] != 0.0:
+                state[STATE_IGNORE_ROBOTS_UNTIL_S] = t  # the others can be met on the next step
+                if state[STATE_PAIR_UNTIL_S] == math.inf:
+                    state[STATE_PAIR_UNTIL_S] = t + params[PARAM_ENCOUNTER_COOLDOWN_S]
+            else:
+                state[STATE_IGNORE_ROBOTS_UNTIL_S] = t + params[PARAM_ENCOUNTER_COOLDOWN_S]
 
 
 @hot_jitable
-def robot_to_meet(obs, mode, t_s, ignore_robots_until_s, encounter_range_m, partner_id):
+def robot_to_meet(obs, mode, t_s, ignore_robots_until_s, encounter_range_m, partner_id, pair_id,
+                  pair_until_s):
     """Sector of a robot met now, -1 when none.
 
-    A walking (or acting) robot meets robots outside the cooldown; a robot waiting alone (see
-    wait_alone) takes the first robot that comes as its partner; a turning robot meets none.
+    A walking (or acting) robot meets robots outside the cooldown, and (encounter_pair_flags)
+    not the robot of its pair flag while that is set; a robot waiting alone (see wait_alone)
+    takes the first robot that comes as its partner; a turning robot meets none.
     Kept apart from social_step so that the common step, with nothing social going on, costs a
     single one-array call in compiled code.
     """
@@ -226,7 +274,7 @@ def robot_to_meet(obs, mode, t_s, ignore_robots_until_s, encounter_range_m, part
             return -1
     elif t_s < ignore_robots_until_s:
         return -1
-    return nearest_robot_sector(obs, encounter_range_m)
+    return nearest_robot_sector(obs, encounter_range_m, pair_id if t_s < pair_until_s else NO_ROBOT)
 
 
 @jitable
@@ -251,6 +299,7 @@ def social_step(state, obs, params, rand, cmd, sector):
     elif mode == MODE_WAIT and sector >= 0:
         # Waiting alone and a robot arrives: the two now wait together (SRLA shares on this).
         state[STATE_PARTNER_ID] = obs[OBS_RNB_ID + sector]
+        set_pair_flag(state, obs, params, sector)
         state[STATE_RESUME_GOTO] = 0.0  # a meeting ends a suspended action (no reward)
         state[STATE_ACTION] = -1.0
         state[STATE_ACTION_ROW] = -1.0

@@ -114,7 +114,12 @@ STATE_LBA_ACROSS_M = 22  # LBA memory: cue position across the normal (CCW side 
 STATE_ON_CUE_PREV = 23  # 1 when the previous step was on the cue
 STATE_EPSILON = 24  # epsilon used at the last action choice (for logs)
 STATE_RESUME_GOTO = 25  # 1: a wait interrupted the running action, which goes on after it (aim once)
-STATE_VDBE_EPS = 26  # + row, row < VDBE_MAX_STATES: VDBE's epsilon of each state
+# encounter_pair_flags (the simulator's per-pair meeting flags, R16): the robot whose pair flag is
+# set, when that pair met, and until when it is not met again (inf: from the end of the turn-away)
+STATE_PAIR_ID = 26  # NO_ROBOT when none
+STATE_PAIR_SINCE_S = 27
+STATE_PAIR_UNTIL_S = 28
+STATE_VDBE_EPS = 29  # + row, row < VDBE_MAX_STATES: VDBE's epsilon of each state
 STATE_SIZE = STATE_VDBE_EPS + VDBE_MAX_STATES
 
 # ---------------------------------------------------------------------------------------------

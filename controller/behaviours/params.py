@@ -127,6 +127,7 @@ BOUNDS = {
     "turn_and_move": (0.0, 1.0, "a switch"),
     "wait_when_blocked": (0.0, 1.0, "a switch"),
     "turn_away_in_range": (0.0, 1.0, "a switch"),
+    "encounter_pair_flags": (0.0, 1.0, "a switch"),
     "goto_aim_once": (0.0, 1.0, "a switch"),
     "act_on_any_landmark": (0.0, 1.0, "a switch"),
     "vdbe_sigma": (0.0, 1e6, "a Q-value difference scale (values are -1..255)"),
@@ -289,6 +290,12 @@ class BehaviourParams:
     #: smaller epsilon)
     sharing_rule: str = packed("pair-max-at-wait",
                                encode=lambda p: SHARING_RULE_NAMES[p.sharing_rule])
+    #: 1: the cooldown holds for the pair only (the simulator's flagsR with collisionDelay 1,
+    #: H:360-386): after the turn-away the robot last met is not met for encounter_cooldown_s,
+    #: every other robot is; a pair waiting together re-meets every second step (H:360-373), so
+    #: its flag is set when the wait ends an even number of steps after the meeting and the
+    #: partner is still in range, else clear. 0: for encounter_cooldown_s nobody is met
+    encounter_pair_flags: float = packed(0.0, encode=lambda p: 1.0 if p.encounter_pair_flags else 0.0)
 
     def __post_init__(self):
         # Values from TOML or a caller may be ints or strings: coerce each field to its kind

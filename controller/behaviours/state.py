@@ -27,6 +27,8 @@ from .layout import (
     STATE_LAST_REWARD,
     STATE_LBA_LM,
     STATE_MODE,
+    STATE_PAIR_ID,
+    STATE_PAIR_UNTIL_S,
     STATE_PARTNER_ID,
     STATE_SEEN_LM,
     STATE_SIZE,
@@ -42,6 +44,8 @@ def new_state():
     state[STATE_MODE] = MODE_WALK
     state[STATE_PARTNER_ID] = NO_ROBOT
     state[STATE_IGNORE_ROBOTS_UNTIL_S] = -math.inf
+    state[STATE_PAIR_ID] = NO_ROBOT
+    state[STATE_PAIR_UNTIL_S] = -math.inf
     state[STATE_LAST_LM] = NO_LANDMARK
     state[STATE_ACTION] = -1.0
     state[STATE_ACTION_ROW] = -1.0
