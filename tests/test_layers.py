@@ -5,6 +5,7 @@ function, and no module imports another module's private (underscored) name."""
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -144,3 +145,163 @@ def test_no_two_modules_import_each_other_even_around_a_loop():
 
 def test_the_cycle_check_sees_a_loop():
     assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+
+
+# --- Small rooms (issue 24, item 4): no source file over 600 lines, no function over 80 ---------
+# Generated code (protocol/generated, firmware/common/generated) and test code are aside. The C
+# firmware is held to the same rule by a brace-matching scan (comments and strings blanked first).
+
+MAX_FILE_LINES = 600
+MAX_FUNCTION_LINES = 80
+PY_FOLDERS = ORDER + ("top", "scripts")
+
+# Today's offenders, each owned by the helper who splits it; an entry is removed with the split.
+# An entry that is no longer an offender fails the test too, so the list cannot go stale.
+# ("file", path) or ("function", path, name)
+ALLOWED = {
+    ("file", "sim/engine.py"),                                  # simspeed
+    ("function", "sim/engine.py", "simulate"),                  # simspeed
+    ("function", "world/contacts.py", "solve_contacts"),        # simspeed
+    ("file", "controller/robot.py"),                            # stackspeed
+    ("file", "emulator/stm32/machine.py"),                      # fwspeed
+    ("function", "emulator/stm32/machine.py", "__init__"),      # fwspeed
+    ("function", "emulator/stm32/machine.py", "map"),           # fwspeed
+    ("file", "emulator/stm32/i2c.py"),                          # fwspeed
+    ("function", "emulator/stm32/i2c.py", "write32"),           # fwspeed
+    ("file", "controller/behaviours/params.py"),                # rooms
+    ("file", "controller/comms.py"),                            # rooms
+    ("file", "controller/supervision.py"),                      # rooms
+    ("file", "cli/run.py"),                                     # rooms
+    ("function", "cli/run.py", "run_robot"),                    # rooms
+    ("function", "cli/run.py", "register"),                     # rooms
+    ("function", "cli/run.py", "run_emulate"),                  # rooms
+    ("function", "cli/nas.py", "run"),                          # rooms
+    ("function", "cli/sim.py", "run_sim"),                      # rooms
+    ("function", "sim/tracking/motive.py", "read_optitrack"),   # rooms
+    ("function", "sim/tracking/vicon.py", "read_vicon"),        # rooms
+    ("function", "firmware/llc_bluepill/board/main.c", "main"),                 # rooms
+    ("function", "firmware/llc_bluepill/core/llc_core.c", "llc_core_cycle"),    # rooms
+    ("function", "firmware/common/kobot_regfile.c", "apply_write"),             # rooms
+}
+
+
+def _is_aside(rel: Path) -> bool:
+    return "generated" in rel.parts or "test" in rel.parts or "tests" in rel.parts
+
+
+def _python_sizes(path: Path):
+    """("file", lines) and ("function", name, lines) for one Python source; a function's lines
+    run from its `def` to its last statement (decorators aside)."""
+    text = path.read_text(encoding="utf-8")
+    yield ("file", None, len(text.splitlines()))
+    for node in ast.walk(ast.parse(text, filename=str(path))):
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            yield ("function", node.name, node.end_lineno - node.lineno + 1)
+
+
+def _blank_c(text: str) -> str:
+    """C source with comments, string and character literals replaced by spaces (newlines kept),
+    so braces and parentheses inside them do not count."""
+    out, i, n = [], 0, len(text)
+    while i < n:
+        two = text[i:i + 2]
+        if two == "/*":
+            end = text.find("*/", i + 2)
+            end = n if end < 0 else end + 2
+        elif two == "//":
+            end = text.find("\n", i)
+            end = n if end < 0 else end
+        elif text[i] in "\"'":
+            end = i + 1
+            while end < n and text[end] != text[i] and text[end] != "\n":
+                end += 2 if text[end] == "\\" else 1
+            end = min(end + 1, n)
+        else:
+            out.append(text[i])
+            i += 1
+            continue
+        out.append("".join(c if c == "\n" else " " for c in text[i:end]))
+        i = end
+    return "".join(out)
+
+
+_C_HEAD = re.compile(r"([A-Za-z_]\w*)\s*\([^;{}()]*(?:\([^;{}()]*\)[^;{}()]*)*\)\s*$")
+
+
+def _c_functions(text: str):
+    """(name, lines) for each function definition in C source: a brace at file level whose head
+    ends in `name(...)`; a function's lines run from the line of its name to its closing brace.
+    Preprocessor lines are read as blank."""
+    code = _blank_c(text)
+    code = re.sub(r"(?m)^[ \t]*#.*(?:\\\n.*)*$", lambda m: "\n" * m.group(0).count("\n"), code)
+    depth, start, head_line, name, found = 0, 0, 0, None, []
+    for i, ch in enumerate(code):
+        if ch == "{":
+            if depth == 0:
+                m = _C_HEAD.search(code[start:i])
+                name = m.group(1) if m and m.group(1) not in _C_KEYWORDS else None
+                if name:
+                    head_line = code.count("\n", 0, start + m.start(1)) + 1
+            depth += 1
+        elif ch == "}":
+            depth -= 1
+            if depth == 0:
+                if name:
+                    found.append((name, code.count("\n", 0, i) + 1 - head_line + 1))
+                name, start = None, i + 1
+        elif ch == ";" and depth == 0:
+            start = i + 1
+    return found
+
+
+_C_KEYWORDS = {"if", "while", "for", "switch", "sizeof", "return"}
+
+
+def _offenders():
+    """The set of ("file", path) / ("function", path, name) over the limits, and a readable
+    line for each."""
+    found = {}
+    sources = [p for folder in PY_FOLDERS for p in sorted((ROOT / folder).rglob("*.py"))]
+    sources += sorted(p for p in (ROOT / "firmware").rglob("*") if p.suffix in (".c", ".h"))
+    for path in sources:
+        rel = path.relative_to(ROOT)
+        if _is_aside(rel):
+            continue
+        if path.suffix == ".py":
+            sizes = list(_python_sizes(path))
+        else:
+            text = path.read_text(encoding="utf-8", errors="replace")
+            sizes = [("file", None, len(text.splitlines()))]
+            sizes += [("function", name, n) for name, n in _c_functions(text)]
+        for kind, name, lines in sizes:
+            limit = MAX_FILE_LINES if kind == "file" else MAX_FUNCTION_LINES
+            if lines > limit:
+                key = ("file", str(rel)) if kind == "file" else ("function", str(rel), name)
+                found[key] = f"{rel}{'' if name is None else ' ' + name}: {lines} lines > {limit}"
+    return found
+
+
+def test_no_source_file_over_600_lines_and_no_function_over_80():
+    found = _offenders()
+    new = [found[k] for k in sorted(found) if k not in ALLOWED]
+    assert not new, "too large (split into well-named modules/functions; " \
+                    "docs/design/recipes.md): " + "; ".join(new)
+
+
+def test_the_size_allow_list_holds_only_todays_offenders():
+    stale = sorted(" ".join(k[1:]) for k in ALLOWED if k not in _offenders())
+    assert not stale, "no longer too large: remove from ALLOWED in tests/test_layers.py: " \
+                      + "; ".join(stale)
+
+
+def test_the_c_scan_finds_functions_and_their_lengths():
+    src = ('/* main() { */\nstatic const int t[] = { 1, 2 };\nstruct s { int a; };\n'
+           'static int\nadd(int a,\n    int (*f)(int))\n{\n    if (a) { return "}"[0]; }\n'
+           '    return a;\n}\n#define X(a) { a }\nvoid main(void) { for (;;) { } }\n')
+    assert _c_functions(src) == [("add", 6), ("main", 1)]
+
+
+def test_the_python_scan_counts_a_function_from_def_to_its_last_line(tmp_path):
+    probe = tmp_path / "probe.py"
+    probe.write_text("@staticmethod\ndef f():\n    x = 1\n\n    return x\n")
+    assert list(_python_sizes(probe)) == [("file", None, 5), ("function", "f", 4)]
