@@ -55,14 +55,11 @@ robot; :mod:`kobot.emulator.emulated_run` calls :meth:`RobotController.cycle` in
 
 from __future__ import annotations
 
-import errno
-import json
 import logging
 import math
 import threading
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field, replace
 from typing import IO
 
 import numpy as np
@@ -102,17 +99,23 @@ from kobot.controller.behaviours.layout import (
     RNB_CLASS_NONE,
     RNB_CLASS_OBSTACLE,
     RNB_CLASS_ROBOT,
-    STATE_LM_CHANGES,
     STATE_MODE,
     STATE_N_UPDATES,
-    STATE_N_WAITS,
 )
 from kobot.controller.behaviours.params import BehaviourParams
 from kobot.controller.behaviours.state import new_state
+from kobot.controller.board_health import (
+    RECONNECT_FIRST_S,
+    BoardHealth,
+    LinkLostFailure,
+    PersistentBoardFailure,
+)
 from kobot.controller.camera import Camera, NoCamera, Sighting
 from kobot.controller.geometry import tracks_from_unicycle
+from kobot.controller.learning import LearningKeeper, learning_layout
+from kobot.controller.loop_records import FAILURE_CAUSES, LINK_CAUSES, CycleRecord, LoopStats
 from kobot.controller.odometry import Odometry, count_delta
-from kobot.controller.persistence import LearningState, StateStore
+from kobot.controller.persistence import StateStore
 from kobot.controller.ratelimit import drain_while_waiting
 from kobot.controller.runlog import RunStamp
 from kobot.protocol.client import (
@@ -135,12 +138,8 @@ DEFAULT_SHARE_WINDOW_S = 2.0
 #: all bus operations of one cycle together: a healthy cycle takes ~13 ms of bus time at
 #: 100 kbit/s, a retried one a few tens; a hung link is given up after this
 DEFAULT_CYCLE_BUDGET_S = 0.25
-#: one attempt to command a stop after a failed cycle
-STOP_BUDGET_S = 0.1
 #: how long a lost link may stay lost before the run ends (exit 3)
 DEFAULT_LINK_GRACE_S = 5.0
-RECONNECT_FIRST_S = 0.2
-RECONNECT_MAX_S = 2.0
 #: how often a failed save is tried again
 DEFAULT_SAVE_RETRY_S = 1.0
 #: how often the boards' identity blocks are read to catch a swapped or re-flashed board
@@ -148,15 +147,7 @@ DEFAULT_IDENTITY_CHECK_S = 5.0
 #: how often the boards' configuration blocks are compared with the remembered setup: catches
 #: a reset that the uptime cannot show (a second reset right after the first one was seen)
 DEFAULT_SETUP_CHECK_S = 2.0
-#: causes that mean the link, not a board, is in trouble (governed by link_grace_s)
-LINK_CAUSES = frozenset({"link_lost", "timeout"})
-FAILURE_CAUSES = ("link_lost", "timeout", "io", "crc", "verify", "command_not_taken",
-                  "board_write_rejected", "board_reset", "identity", "reconfigure")
 
-# status masks, made once (an enum Flag's | costs more than the rest of a status check)
-_LLC_REFUSED = int(llc_map.Status.CRC_ERROR | llc_map.Status.WRITE_REJECTED)
-_LLC_CMD_TIMEOUT = int(llc_map.Status.CMD_TIMEOUT)
-_RNB_REFUSED = int(rnb_map.Status.CRC_ERROR | rnb_map.Status.WRITE_REJECTED)
 # The class codes of the RnB map and the behaviours' observation layout are separate namespaces;
 # NO_DATA (a dead ranging sensor) is nothing seen, for the behaviours.
 _RNB_CLASS = {int(rnb_map.SectorClass.NONE): RNB_CLASS_NONE,
@@ -175,96 +166,6 @@ def _setpoint_limit_m_s() -> float:
 TRACK_SPEED_LIMIT_M_S = _setpoint_limit_m_s()
 
 
-class PersistentBoardFailure(RuntimeError):
-    """A board kept failing for too many cycles in a row; the robot has been told to stop."""
-
-
-class LinkLostFailure(PersistentBoardFailure):
-    """The link to the boards stayed lost for longer than the grace time."""
-
-
-# ------------------------------------------------------------------------------------ results
-@dataclass
-class CycleRecord:
-    """What one cycle saw and decided (also the per-cycle log line)."""
-
-    t_s: float
-    ok: bool
-    x_m: float = 0.0
-    y_m: float = 0.0
-    theta_rad: float = 0.0
-    floor: float = math.nan
-    robots_seen: tuple[int, ...] = ()
-    obstacle_sectors: tuple[int, ...] = ()
-    landmark: int = NO_LANDMARK
-    mode: str = ""
-    v_m_s: float = 0.0
-    omega_rad_s: float = 0.0
-    waiting: bool = False
-    partner: int = NO_ROBOT
-    q_updates: int = 0
-    merged_entries: int = 0
-    error: str = ""
-
-    def as_json(self, stamp: dict | None = None) -> str:
-        """The log line; ``stamp``: the run's fields (kobot.controller.runlog), after t_s."""
-        d = {"t_s": round(self.t_s, 4), "ok": self.ok, **(stamp or {})}
-        if self.ok:
-            d.update(odometry={"x_m": round(self.x_m, 4), "y_m": round(self.y_m, 4),
-                               "theta_rad": round(self.theta_rad, 4)},
-                     floor=round(self.floor, 2),
-                     sectors={"robots": list(self.robots_seen),
-                              "obstacles": list(self.obstacle_sectors)},
-                     landmark=self.landmark, state=self.mode, v_m_s=round(self.v_m_s, 4),
-                     omega_rad_s=round(self.omega_rad_s, 4), waiting=self.waiting,
-                     partner=self.partner, q_updates=self.q_updates,
-                     merged_entries=self.merged_entries)
-        else:
-            d["error"] = self.error
-        return json.dumps(d)
-
-
-def _causes() -> dict[str, int]:
-    return dict.fromkeys(FAILURE_CAUSES, 0)
-
-
-@dataclass
-class LoopStats:
-    cycles: int = 0
-    failed_cycles: int = 0
-    consecutive_failures: int = 0
-    q_updates: int = 0
-    shares: int = 0
-    merged_entries: int = 0
-    saves: int = 0
-    overruns: int = 0  # cycles that took longer than the period (real-time pacing only)
-    failures: dict[str, int] = field(default_factory=_causes)  # failed cycles by cause
-    save_failures: int = 0
-    board_resets: dict[str, int] = field(default_factory=lambda: {"llc": 0, "rnb": 0})
-    reconfigurations: dict[str, int] = field(default_factory=lambda: {"llc": 0, "rnb": 0})
-    reconnects: int = 0
-    reconnect_attempts: int = 0
-    link_losses: int = 0      # times the link went down (each followed by reconnect attempts)
-    save_recoveries: int = 0  # times a failing save later succeeded
-    log_failures: int = 0     # cycle-log lines that could not be written
-    status_clears: int = 0
-
-    @property
-    def cycles_ok(self) -> int:
-        return self.cycles - self.failed_cycles
-
-    def summary(self) -> dict:
-        """What `kobot run --json` reports for one robot."""
-        return {"cycles": self.cycles, "cycles_ok": self.cycles_ok,
-                "cycles_failed": self.failed_cycles,
-                "failures": {k: v for k, v in self.failures.items() if v},
-                "q_updates": self.q_updates, "saves": self.saves,
-                "save_failures": self.save_failures, "board_resets": dict(self.board_resets),
-                "reconfigurations": dict(self.reconfigurations), "reconnects": self.reconnects,
-                "overruns": self.overruns}
-
-
-# ------------------------------------------------------------------------------------ loop
 def _check_timing(max_failed_cycles: int, period_s: float, **durations_s) -> None:
     """The loop's limits and periods are usable: at least one failed cycle, finite periods > 0."""
     if max_failed_cycles < 1:
@@ -276,18 +177,7 @@ def _check_timing(max_failed_cycles: int, period_s: float, **durations_s) -> Non
             raise ValueError(f"{name} must be a finite number of seconds > 0, got {value!r}")
 
 
-def learning_layout(algo: str, params: BehaviourParams) -> str:
-    """What a saved table's axes mean: a table learnt with another action set is refused."""
-    spec = algorithm(algo)
-    if spec.memory_layout:
-        return spec.memory_layout
-    lengths = ",".join(f"{v:g}" for v in params.action_lengths_m)
-    angles = ",".join(f"{math.degrees(v):g}" for v in params.action_angles_rad)
-    return (f"{algo} {params.n_states} states ({params.n_landmarks} landmarks + none) x "
-            f"{params.n_actions} actions (lengths_m {lengths} x angles_deg {angles})")
-
-
-class RobotController:
+class RobotController(BoardHealth, LearningKeeper):
     """One robot's controller; see the module docstring for the cycle."""
 
     def __init__(self, llc: LlcClient, rnb: RnbClient, *, algo: str, robot_id: int,
@@ -373,7 +263,6 @@ class RobotController:
         self._next_identity_check_s = -math.inf
         self._next_setup_check_s = -math.inf
 
-    # -------------------------------------------------------------------- start / stop
     def start(self, identify: bool = True) -> None:
         """Check the boards, restore what was learnt, remember the boards' setup."""
         if identify:
@@ -392,106 +281,6 @@ class RobotController:
             return
         self._write_line(self.stamp.event(event, **fields))
 
-    def remember_board_setup(self) -> None:
-        """Read the boards' configuration blocks as what a reset board gets back.
-
-        Called by :meth:`start`; call it again after changing a board's configuration (``kobot
-        run`` does after restoring the floor calibration from its file)."""
-        self._setup = {"llc_config": self.llc.read_block(llc_map.Config),
-                       "llc_floor": self.llc.read_block(llc_map.FloorCalibration),
-                       "rnb_config": self.rnb.read_block(rnb_map.Config)}
-
-    def _restore(self, saved: LearningState) -> None:
-        c = saved.counters
-        if uses_q_table(self.code):
-            self.q[...] = saved.q
-        elif self._memory_fields and self._memory_fields[0][0] in c:
-            for key, index, _kind in self._memory_fields:
-                self.state[index] = float(c.get(key, 0.0))
-        if uses_q_table(self.code):
-            self.state[STATE_N_UPDATES] = float(c.get("updates", 0))
-        self.state[STATE_LM_CHANGES] = float(c.get("landmark_changes", 0))
-        self.state[STATE_N_WAITS] = float(c.get("waits", 0))
-        self.stats.q_updates = int(c.get("updates", 0))
-        if c:
-            log.info("robot %d: restored %s updates from %s", self.robot_id, c.get("updates", 0),
-                     self.store.path)
-
-    def learning_state(self) -> LearningState:
-        # a memory's changes (LBA's) count as updates too (the behaviour counts Q updates only)
-        counters = {"updates": self.stats.q_updates,
-                    "landmark_changes": int(self.state[STATE_LM_CHANGES]),
-                    "waits": int(self.state[STATE_N_WAITS]),
-                    "merged_entries": self.stats.merged_entries}
-        counters.update({key: kind(self.state[index]) for key, index, kind in self._memory_fields})
-        return LearningState(q=self.q.copy(), counters=counters)
-
-    def save(self) -> bool:
-        """Write the learning state now; False (logged, counted, retried later) when it fails."""
-        if self.store is None:
-            return True
-        try:
-            self.store.save(self.learning_state())
-        except OSError as exc:
-            self._save_failed(exc)
-            return False
-        self.stats.saves = self.store.saves
-        if self._save_pending:
-            self.stats.save_recoveries += 1
-            log.warning("robot %d: learning state saved to %s again", self.robot_id,
-                        self.store.path)
-        self._save_pending = False
-        return True
-
-    def _save_failed(self, exc: OSError) -> None:
-        self.stats.save_failures += 1
-        if not self._save_pending or self.stats.save_failures % 50 == 0:
-            log.error("robot %d: cannot save the learning state to %s (%s); the learning is kept "
-                      "in memory and the save retried every %g s (%d failures so far)",
-                      self.robot_id, self.store.path, exc.strerror or exc, self.save_retry_s,
-                      self.stats.save_failures)
-        self._save_pending = True
-        self._next_save_retry_s = (self._last_t_s if self._last_t_s is not None else 0.0) \
-            + self.save_retry_s
-
-    @property
-    def save_pending(self) -> bool:
-        """True while learning exists only in memory because the last save failed."""
-        return self._save_pending
-
-    def stop_motors(self) -> bool:
-        """Command the tracks off (best effort, one short attempt: True when the board took it)."""
-        self.llc.set_deadline(self.llc.clock() + STOP_BUDGET_S)
-        retries, self.llc.retries = self.llc.retries, 1
-        try:
-            self.llc.stop(verify=True)
-            self._commanded_mode = int(llc_map.ControlMode.OFF)
-            return True
-        except BoardCommunicationError as exc:
-            log.error("robot %d: could not command a stop: %s", self.robot_id, exc)
-            return False
-        finally:
-            self.llc.retries = retries
-            self.llc.set_deadline(None)
-
-    def shutdown(self, save_attempts: int = 3, retry_wait_s: float = 0.2,
-                 sleep: Callable[[float], None] = time.sleep) -> bool:
-        """Stop the motors and save the learning state (SIGINT/SIGTERM, end of run).
-
-        Never raises on a board or disk problem; a failing save is tried ``save_attempts``
-        times. Returns False when the learning state could not be written (it is lost)."""
-        self.stop_motors()
-        for attempt in range(max(1, save_attempts)):
-            if attempt:
-                sleep(retry_wait_s)
-            if self.save():
-                return True
-        log.error("robot %d: the learning state could NOT be saved to %s at exit: %d updates are "
-                  "lost. Free space on that disk or set files.state to a writable place.",
-                  self.robot_id, self.store.path, self.stats.q_updates)
-        return False
-
-    # -------------------------------------------------------------------- one cycle
     def cycle(self, t_s: float) -> CycleRecord:
         """One control cycle at time ``t_s`` (monotonic on a robot, virtual in the emulator).
 
@@ -610,148 +399,6 @@ class RobotController:
         self._fill_landmark(self.camera.look())
         return obs
 
-    # -------------------------------------------------------------------- board health
-    def _detect_resets(self, tel, rnb) -> None:
-        """A board whose uptime went back has restarted: its registers hold reset values."""
-        llc_up, rnb_up = float(tel.uptime_s), float(rnb.uptime_s)
-        if self._last_rnb_uptime_s is not None and rnb_up < self._last_rnb_uptime_s:
-            self._board_reset("rnb", f"uptime went back from {self._last_rnb_uptime_s:.3f} s "
-                                     f"to {rnb_up:.3f} s")
-        self._last_rnb_uptime_s = rnb_up
-        if self._last_uptime_s is not None and llc_up < self._last_uptime_s:
-            self._board_reset("llc", f"uptime went back from {self._last_uptime_s:.3f} s to "
-                                     f"{llc_up:.3f} s")
-            self._last_counts = None
-        self._last_uptime_s = llc_up
-
-    def _board_reset(self, board: str, why: str) -> None:
-        self.stats.board_resets[board] += 1
-        self._needs_reconfigure.add(board)
-        log.warning("robot %d: the %s board reset (%s): re-identifying and re-configuring it "
-                    "before the robot moves again", self.robot_id, board.upper(), why)
-
-    def _check_identity(self, t_s: float) -> None:
-        """Read both identity blocks now and then: a board swapped or re-flashed under a running
-        controller (another magic, protocol or layout) is refused until it is the right one."""
-        self._next_identity_check_s = t_s + self.identity_check_s
-        for name, client in (("llc", self.llc), ("rnb", self.rnb)):
-            try:
-                client.identify()
-            except BoardIdentityError:
-                self._needs_reconfigure.add(name)  # once it is right again, it gets its setup
-                self._next_identity_check_s = t_s  # look again next cycle
-                raise
-
-    def _check_setup(self, t_s: float) -> None:
-        """Compare the boards' configuration blocks with the remembered setup now and then."""
-        self._next_setup_check_s = t_s + self.setup_check_s
-        if not self._setup:
-            return
-        if (self.llc.read_block(llc_map.Config) != self._setup["llc_config"]
-                or self.llc.read_block(llc_map.FloorCalibration) != self._setup["llc_floor"]):
-            self._board_reset("llc", "its configuration no longer matches the setup")
-            self._last_counts = None
-        if self.rnb.read_block(rnb_map.Config) != self._setup["rnb_config"]:
-            self._board_reset("rnb", "its configuration no longer matches the setup")
-
-    def _reconfigure(self) -> None:
-        """Re-identify and write the remembered setup back, each block read back and compared."""
-        for board in sorted(self._needs_reconfigure):
-            client = self.llc if board == "llc" else self.rnb
-            client.identify()
-            if board == "llc":
-                for key in ("llc_config", "llc_floor"):
-                    if key in self._setup:
-                        self.llc.write_block(self._setup[key], verify=True)
-                # the reset's sticky reasons (watchdog, brown-out) are known now: clear them
-                self._status_clear |= int(llc_map.Status.WATCHDOG_RESET | llc_map.Status.BROWN_OUT)
-                self._last_counts = None  # encoders count from 0 again
-                self._commanded_mode = None
-            elif "rnb_config" in self._setup:
-                self.rnb.write_block(self._setup["rnb_config"], verify=True)
-            self._needs_reconfigure.discard(board)
-            self.stats.reconfigurations[board] += 1
-            log.info("robot %d: %s board re-configured", self.robot_id, board.upper())
-
-    def _check_status(self, tel) -> tuple[str, str] | None:
-        """Did the LLC take our last command? (cause, message) when it did not."""
-        status = int(tel.status)
-        S = llc_map.Status
-        refused = status & _LLC_REFUSED
-        if refused:
-            self._status_clear |= refused
-            what = " and ".join(n for n, b in (("crc_error", S.CRC_ERROR),
-                                               ("write_rejected", S.WRITE_REJECTED)) if status & b)
-            return "board_write_rejected", f"the LLC board refused a write ({what})"
-        if self._commanded_mode is None:
-            return None
-        if status & _LLC_CMD_TIMEOUT:
-            return ("command_not_taken", ("the LLC board reports cmd_timeout: our commands are "
-                                          "not reaching it (dropped writes?)"))
-        if int(tel.active_mode) != self._commanded_mode:
-            return ("command_not_taken", (f"the LLC board runs mode {int(tel.active_mode)}, "
-                                          f"we commanded {self._commanded_mode}"))
-        return None
-
-    def _check_rnb_status(self, rnb) -> tuple[str, str] | None:
-        """The RnB board's sticky refusals (the controller writes it only to configure it; its
-        ``cmd_timeout`` is expected, it keeps ranging). Cleared with an RnB command."""
-        refused = int(rnb.status) & _RNB_REFUSED
-        if not refused:
-            return None
-        try:
-            self.rnb.send_command(replace(self.rnb.command, status_clear=refused))
-            self.stats.status_clears += 1
-        except BoardCommunicationError:
-            pass  # seen again next cycle
-        finally:
-            self.rnb.command = replace(self.rnb.command, status_clear=0)
-        return "board_write_rejected", "the RnB board refused a write (crc_error/write_rejected)"
-
-    # -------------------------------------------------------------------- link loss
-    def _link_up(self) -> None:
-        if self._link_down_since_s is not None:
-            log.warning("robot %d: the link is back", self.robot_id)
-        self._link_down_since_s = None
-        self._reconnect_wait_s = RECONNECT_FIRST_S
-
-    def _try_reconnect(self, t_s: float) -> bool:
-        """Reopen the transport when the back-off allows; True when it is open again."""
-        if t_s < self._next_reconnect_s:
-            return False
-        self._next_reconnect_s = t_s + self._reconnect_wait_s
-        self._reconnect_wait_s = min(2 * self._reconnect_wait_s, RECONNECT_MAX_S)
-        reopen = self._reconnect_fn or getattr(self.llc.transport, "reopen", None)
-        if reopen is None:
-            return True  # nothing to reopen: just try the boards again
-        self.stats.reconnect_attempts += 1
-        try:
-            reopen()
-        except OSError as exc:
-            if exc.errno != errno.EINPROGRESS:
-                log.info("robot %d: reconnect failed (%s); next try in %.1f s", self.robot_id,
-                         exc, self._next_reconnect_s - t_s)
-                return False
-            # still opening in the background (a peer slow to accept): look again next cycle,
-            # the back-off stays where it was
-            self._next_reconnect_s = t_s
-            self._reconnect_wait_s = max(self._reconnect_wait_s / 2, RECONNECT_FIRST_S)
-            return False
-        except Exception as exc:  # noqa: BLE001 - pyserial/OS errors while the port is absent
-            log.info("robot %d: reconnect failed (%s); next try in %.1f s", self.robot_id,
-                     exc, self._next_reconnect_s - t_s)
-            return False
-        self.stats.reconnects += 1
-        log.warning("robot %d: link reopened", self.robot_id)
-        return True
-
-    # -------------------------------------------------------------------- learning
-    def _memory(self) -> tuple[float, ...] | None:
-        """What the algorithm keeps besides a Q-table now (the registry's memory hook)."""
-        if not self._memory_fields:
-            return None
-        return tuple(self.state[index] for _key, index, _kind in self._memory_fields)
-
     def track_speeds(self, v_m_s: float, omega_rad_s: float) -> tuple[float, float]:
         """(left, right) track speeds for a unicycle command, within the register's range.
 
@@ -815,61 +462,6 @@ class RobotController:
         self.link.poll()
         return 0
 
-    def _note_learning(self, new_updates: int, merged: int) -> None:
-        if merged:
-            self.stats.merged_entries += merged
-        if new_updates:
-            self.stats.q_updates += new_updates
-        changes = new_updates + (1 if merged else 0)
-        if changes and self.store is not None:
-            try:
-                if self.store.note_update(self.learning_state(), changes):
-                    self.stats.saves = self.store.saves
-                    if self._save_pending:
-                        self.stats.save_recoveries += 1
-                    self._save_pending = False
-            except OSError as exc:
-                self._save_failed(exc)
-
-    def _failed_cycle(self, t_s: float, cause: str, exc: Exception | None,
-                      message: str = "", stop: bool = True) -> CycleRecord:
-        self.stats.failed_cycles += 1
-        self.stats.consecutive_failures += 1
-        self.stats.failures[cause] = self.stats.failures.get(cause, 0) + 1
-        text = message or str(exc)
-        link_trouble = cause in LINK_CAUSES
-        if not link_trouble:
-            self._board_failures_in_a_row += 1
-        if self.stats.consecutive_failures <= 3 or self.stats.consecutive_failures % 10 == 0:
-            log.error("robot %d: cycle failed [%s] (%d in a row): %s", self.robot_id, cause,
-                      self.stats.consecutive_failures, text)
-        if stop:
-            self.stop_motors()
-        if link_trouble and self._link_down_since_s is None:  # the link just went down
-            self._link_down_since_s = t_s
-            self.stats.link_losses += 1
-            self._next_reconnect_s = t_s  # a timed-out link is reopened at the next cycle
-            if self._save_pending or (self.store is not None and self.store.updates_since_save):
-                self.save()  # what was learnt is on disk before anything else goes wrong
-        rec = CycleRecord(t_s=t_s - (self._t0_s or t_s), ok=False, error=f"[{cause}] {text}")
-        if self.log_file is not None:
-            self._log(rec)
-        if link_trouble and t_s - self._link_down_since_s >= self.link_grace_s:
-            raise LinkLostFailure(
-                f"robot {self.robot_id}: the link to the boards has been lost for "
-                f"{t_s - self._link_down_since_s:.1f} s (grace {self.link_grace_s:g} s; last "
-                f"error: {text}). The LLC board's command timeout has stopped the tracks. Check "
-                "the serial cable / USB adapter (or that `kobot emulate --serve` is still "
-                "running), then start the robot again.")
-        if self._board_failures_in_a_row >= self.max_failed_cycles:
-            raise PersistentBoardFailure(
-                f"robot {self.robot_id}: the boards failed {self._board_failures_in_a_row} "
-                f"control cycles in a row (last error: {text}). The robot was told to stop. Check "
-                "that both boards are powered (battery charged, switch on), the I2C wiring and "
-                "pull-ups, that `i2cdetect -y 1` lists 0x14 and 0x60, and the bus speed in "
-                "/boot/firmware/config.txt (docs/robot.md).")
-        return rec
-
     def _log(self, rec: CycleRecord) -> None:
         self._write_line(rec.as_json(self.stamp.fields(self._cycle_t_s)))
 
@@ -883,7 +475,6 @@ class RobotController:
                 log.error("robot %d: cannot write the cycle log (%s); %d lines lost so far",
                           self.robot_id, exc.strerror or exc, self.stats.log_failures)
 
-    # -------------------------------------------------------------------- real-time loop
     def run(self, stop_event: threading.Event, duration_s: float | None = None,
             clock: Callable[[], float] = time.monotonic, supervisor=None,
             watchdog: Callable[[], object] | None = None) -> None:
@@ -924,3 +515,8 @@ class RobotController:
             drain_while_waiting([s for s in (supervisor, self.link) if hasattr(s, "fileno")],
                                 next_t - now, stop_event)
 
+
+# what callers import from here (the loop's records, failures and helpers live beside it)
+__all__ = ["DEFAULT_LINK_GRACE_S", "DEFAULT_MAX_FAILED_CYCLES", "DEFAULT_PERIOD_S",
+           "TRACK_SPEED_LIMIT_M_S", "CycleRecord", "LinkLostFailure", "LoopStats", "NoCamera",
+           "PersistentBoardFailure", "RobotController", "learning_layout"]

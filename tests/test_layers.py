@@ -162,7 +162,6 @@ ALLOWED = {
     ("file", "sim/engine.py"),                                  # simspeed
     ("function", "sim/engine.py", "simulate"),                  # simspeed
     ("function", "world/contacts.py", "solve_contacts"),        # simspeed
-    ("file", "controller/robot.py"),                            # stackspeed
     ("file", "emulator/stm32/machine.py"),                      # fwspeed
     ("function", "emulator/stm32/machine.py", "__init__"),      # fwspeed
     ("function", "emulator/stm32/machine.py", "map"),           # fwspeed
