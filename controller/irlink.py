@@ -399,3 +399,22 @@ def reassemble(payloads: list[bytes]) -> bytes:
     if count is None or len(parts) != count:
         raise ValueError("message incomplete")
     return b"".join(parts[i] for i in range(count))
+
+
+# --- the board's registers (protocol/rnb.toml ir_outbox / ir_inbox) -----------------------------
+
+
+def outbox_fields(key: bytes, frame: IrFrame) -> tuple[int, int, bytes, bytes]:
+    """(type, sequence, payload, mac) to write into the RnB's IR outbox for this frame: the board
+    adds frame.robot_id (its own, as configured) and the CRC, so the MAC is computed here over the
+    robot_id the board will send."""
+    raw = encode_frame(key, frame)
+    n = len(frame.payload)
+    return frame.type, frame.sequence, bytes(frame.payload), raw[_HEADER.size + n:_HEADER.size + n + MAC_BYTES]
+
+
+def inbox_frame_bytes(sender: int, msg_type: int, seq: int, payload: bytes, mac: bytes) -> bytes:
+    """The frame as it was on air, from the inbox's fields (the board checked its CRC and drops
+    it): the bytes decode_frame checks."""
+    body = _HEADER.pack(sender, msg_type, seq, len(payload)) + bytes(payload) + bytes(mac)
+    return body + crc16_block(body).to_bytes(2, "big")

@@ -457,6 +457,28 @@ class RnbClient(BoardClient):
         self.write_block(cfg, verify=True)
         return cfg
 
+    # ---- the IR data link (docs/design/ir-link.md): the MAC is the caller's (kobot.controller.irlink)
+    def ir_send(self, msg_type: int, seq: int, payload: bytes, mac: bytes) -> None:
+        """Queue one data frame in the board's IR outbox (watch status ir_tx_busy / ir_sent)."""
+        payload, mac = bytes(payload), bytes(mac)
+        empty = rnb_map.IrOutbox()
+        n = len(empty.ir_tx_payload)
+        if len(payload) > n or len(mac) != len(empty.ir_tx_mac):
+            raise ValueError(f"an IR frame carries 0..{n} payload bytes and a 4-byte MAC")
+        self.write_block(rnb_map.IrOutbox(ir_tx_send=1, ir_tx_type=int(msg_type), ir_tx_seq=int(seq),
+                                          ir_tx_len=len(payload),
+                                          ir_tx_payload=tuple(payload.ljust(n, b"\0")),
+                                          ir_tx_mac=tuple(mac)))
+
+    def read_ir_inbox(self) -> rnb_map.IrInbox:
+        """The oldest received frame (ir_rx_tag 0: none); reading does not consume it."""
+        return self.read_block(rnb_map.IrInbox)
+
+    def ir_consume(self, tag: int) -> None:
+        """Free the inbox frame with this tag: sent with the command, and with every heartbeat
+        after it (harmless: the next frame has another tag)."""
+        self.send_command(replace(self.command, ir_rx_consume=int(tag) & 0xFF))
+
     def read_legacy(self) -> list[tuple[int, bool]]:
         """The legacy window as the lab's Kobot package reads it: [(level, is_robot)] front first,
         level 0 = nothing in range .. 7 = touching; (-1, False) for a sector with no data (0xFF)."""

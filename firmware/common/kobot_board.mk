@@ -35,7 +35,8 @@ CLANG ?= clang
 CFLAGS_FUZZ := -std=c11 -O1 -g $(WARN) -fsanitize=fuzzer,address,undefined \
                -fno-sanitize-recover=all
 
-QEMU_RUN = timeout $(QEMU_TIMEOUT) qemu-system-arm -M stm32vldiscovery -nographic -monitor none \
+QEMU_MACHINE ?= stm32vldiscovery
+QEMU_RUN = timeout $(QEMU_TIMEOUT) qemu-system-arm -M $(QEMU_MACHINE) -nographic -monitor none \
            -serial null -semihosting-config enable=on,target=native
 
 .PHONY: firmware print-sources clean

@@ -90,12 +90,17 @@ host-test: $(HOST_TEST) host $(BOARD_TESTS)
 	./$(BUILD)/host/test_board_ir
 	./$(BUILD)/host/test_board_i2c
 
-# ---- QEMU: the same tests as a Cortex-M3 image (stm32vldiscovery: 128 KB flash, 8 KB RAM)
+# ---- QEMU: the same tests as a Cortex-M3 image. netduino2 (STM32F205, a Cortex-M3 at the F1's
+# addresses), because the test world (eight sensor fakes, eight receivers' trains) and the core
+# with its 254-byte map no longer fit stm32vldiscovery's 8 KB; the firmware's RAM budget is the
+# cross build's check above.
+QEMU_MACHINE := netduino2
+QEMU_LD := $(COMMON)/stm32f205_qemu.ld
 QEMU_ELF := $(BUILD)/qemu/test_rnb_qemu.elf
 QEMU_SRCS := $(COMMON)/stm32f1_startup.c test/main_qemu.c $(PORTABLE_SRCS) $(TEST_SRCS)
-$(QEMU_ELF): $(QEMU_SRCS) $(TEST_HEADERS) $(COMMON)/stm32f100rb_qemu.ld Makefile
+$(QEMU_ELF): $(QEMU_SRCS) $(TEST_HEADERS) $(QEMU_LD) Makefile
 	@mkdir -p $(@D)
-	$(CC_ARM) $(CFLAGS_ARM) $(TEST_INCLUDES) -O2 $(LDFLAGS_ARM) -T$(COMMON)/stm32f100rb_qemu.ld \
+	$(CC_ARM) $(CFLAGS_ARM) $(TEST_INCLUDES) -O2 $(LDFLAGS_ARM) -T$(QEMU_LD) \
 	  -Wl,-Map=$(BUILD)/qemu/test_rnb_qemu.map $(QEMU_SRCS) $(LDLIBS_ARM) -o $@
 
 qemu-test: $(QEMU_ELF)

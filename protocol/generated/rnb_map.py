@@ -16,9 +16,9 @@ BOARD = "rnb"
 I2C_ADDRESS = 0x60
 MAGIC = 0x4252424B
 PROTO_MAJOR = 2
-PROTO_MINOR = 1
-LAYOUT_HASH = 0x5A54B9C9
-MAP_SIZE = 130
+PROTO_MINOR = 2
+LAYOUT_HASH = 0x8F5052BE
+MAP_SIZE = 254
 BUS_HZ = 100000
 
 
@@ -48,9 +48,14 @@ class Status(enum.IntFlag):
     BROWN_OUT = 1 << 6  # the last reset followed a supply brown-out
     SENSOR_FAULT = 1 << 7  # at least one ranging sensor does not answer (see sensor_ok)
     EMITTER_OFF = 1 << 8  # IR emission is disabled: other robots see this one as an obstacle
+    IR_SENT = 1 << 9  # a data frame from the IR outbox went on air whole
+    IR_RECEIVED = 1 << 10  # the IR inbox holds a frame not yet consumed (ir_rx_tag != 0)
+    IR_CRC_FAILED = 1 << 11  # an IR data frame was heard whole but its CRC-16 did not match (err_ir_crc)
+    IR_COLLIDED = 1 << 12  # an IR data frame was broken by another transmission: one heard broken after its header, or this board's own frame aborted because another carrier appeared in its spaces (err_ir_collision)
+    IR_TX_BUSY = 1 << 13  # the IR outbox holds a frame waiting for the channel or on air
 
 
-STATUS_STICKY_MASK = 0x007E
+STATUS_STICKY_MASK = 0x1A7E
 
 
 @dataclass
@@ -80,9 +85,9 @@ class Identity(BlockCodec):
     Block 'identity' (identity) at 0x08, 16 bytes, CRC-16 block check in the last two bytes."""
 
     magic: int = 1112687179
-    layout_hash: int = 1515502025
+    layout_hash: int = 2404405950
     proto_major: int = 2
-    proto_minor: int = 1
+    proto_minor: int = 2
     fw_major: int = 0
     fw_minor: int = 0
     fw_patch: int = 0
@@ -115,7 +120,7 @@ class Command(BlockCodec):
 
     status_clear: int = 0
     emitter_enable: int = 1
-    command_reserved: int = 0
+    ir_rx_consume: int = 0
 
     NAME: ClassVar[str] = "command"
     ADDRESS: ClassVar[int] = 0x60
@@ -127,7 +132,7 @@ class Command(BlockCodec):
     FIELDS: ClassVar[tuple[FieldSpec, ...]] = (
         FieldSpec("status_clear", "status_clear", 1, 1.0, None, None, "int", ""),
         FieldSpec("emitter_enable", "emitter_enable", 1, 1.0, 0, 1, "int", ""),
-        FieldSpec("command_reserved", "command_reserved", 1, 1.0, 0, 0, "int", ""),
+        FieldSpec("ir_rx_consume", "ir_rx_consume", 1, 1.0, None, None, "int", "count"),
     )
 
 
@@ -215,7 +220,7 @@ class Telemetry(BlockCodec):
 class Diagnostics(BlockCodec):
     """Error counters (saturating at 65535) and reset information.
 
-    Block 'diagnostics' (diagnostics) at 0x70, 18 bytes, CRC-16 block check in the last two bytes."""
+    Block 'diagnostics' (diagnostics) at 0x70, 24 bytes, CRC-16 block check in the last two bytes."""
 
     err_crc: int = 0
     err_rejected: int = 0
@@ -226,14 +231,17 @@ class Diagnostics(BlockCodec):
     err_sensor: int = 0
     reset_cause: int = 0
     diagnostics_reserved: int = 0
+    err_ir_crc: int = 0
+    err_ir_collision: int = 0
+    err_ir_dropped: int = 0
 
     NAME: ClassVar[str] = "diagnostics"
     ADDRESS: ClassVar[int] = 0x60
     OFFSET: ClassVar[int] = 0x70
-    SIZE: ClassVar[int] = 18
+    SIZE: ClassVar[int] = 24
     HAS_CRC: ClassVar[bool] = True
     WRITABLE: ClassVar[bool] = False
-    FORMAT: ClassVar[struct.Struct] = struct.Struct("<HHHHHHHBB2s")
+    FORMAT: ClassVar[struct.Struct] = struct.Struct("<HHHHHHHBBHHH2s")
     FIELDS: ClassVar[tuple[FieldSpec, ...]] = (
         FieldSpec("err_crc", "err_crc", 1, 1.0, None, None, "int", ""),
         FieldSpec("err_rejected", "err_rejected", 1, 1.0, None, None, "int", ""),
@@ -244,6 +252,73 @@ class Diagnostics(BlockCodec):
         FieldSpec("err_sensor", "err_sensor", 1, 1.0, None, None, "int", ""),
         FieldSpec("reset_cause", "reset_cause", 1, 1.0, 0, 5, "int", ""),
         FieldSpec("diagnostics_reserved", "diagnostics_reserved", 1, 1.0, None, None, "int", ""),
+        FieldSpec("err_ir_crc", "err_ir_crc", 1, 1.0, None, None, "int", ""),
+        FieldSpec("err_ir_collision", "err_ir_collision", 1, 1.0, None, None, "int", ""),
+        FieldSpec("err_ir_dropped", "err_ir_dropped", 1, 1.0, None, None, "int", ""),
+    )
+
+
+@dataclass
+class IrOutbox(BlockCodec):
+    """Queue one IR data frame for sending (the inbox is acknowledged with the command block's ir_rx_consume). The board adds its robot_id, the line code's preamble and the frame's CRC-16; the MAC is the sender's (HMAC-SHA256 under the swarm key over robot_id, type, seq, len, payload, first 4 bytes: kobot.controller.irlink). The board holds up to 2 frames; it sends each after the channel has been idle (listen before talk) and a random back-off, between its ID bursts, and retries a frame aborted by a collision up to 4 times. Write-only: reads return 0.
+
+    Block 'ir_outbox' (bridge) at 0x88, 58 bytes, CRC-16 block check in the last two bytes."""
+
+    ir_tx_send: int = 0
+    ir_tx_type: int = 0
+    ir_tx_seq: int = 0
+    ir_tx_len: int = 0
+    ir_tx_payload: tuple[int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int] = (0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0)
+    ir_tx_mac: tuple[int, int, int, int] = (0, 0, 0, 0)
+
+    NAME: ClassVar[str] = "ir_outbox"
+    ADDRESS: ClassVar[int] = 0x60
+    OFFSET: ClassVar[int] = 0x88
+    SIZE: ClassVar[int] = 58
+    HAS_CRC: ClassVar[bool] = True
+    WRITABLE: ClassVar[bool] = True
+    FORMAT: ClassVar[struct.Struct] = struct.Struct("<BBBBBBBBBBBBBBBBBBBBBBBBBBBBBBBBBBBBBBBBBBBBBBBBBBBBBBBB2s")
+    FIELDS: ClassVar[tuple[FieldSpec, ...]] = (
+        FieldSpec("ir_tx_send", "ir_tx_send", 1, 1.0, 0, 1, "int", ""),
+        FieldSpec("ir_tx_type", "ir_tx_type", 1, 1.0, None, None, "int", "count"),
+        FieldSpec("ir_tx_seq", "ir_tx_seq", 1, 1.0, None, None, "int", "count"),
+        FieldSpec("ir_tx_len", "ir_tx_len", 1, 1.0, 0, 48, "int", "count"),
+        FieldSpec("ir_tx_payload", "ir_tx_payload", 48, 1.0, None, None, "int", ""),
+        FieldSpec("ir_tx_mac", "ir_tx_mac", 4, 1.0, None, None, "int", ""),
+    )
+
+
+@dataclass
+class IrInbox(BlockCodec):
+    """The oldest IR data frame received with a valid CRC-16 and not yet consumed (the board queues up to 4). Reading does not consume it: write its ir_rx_tag to ir_rx_consume (command block), so a corrupted read can be retried. The MAC is not checked by the board: the reader checks it (kobot.controller.irlink.decode_frame).
+
+    Block 'ir_inbox' (bridge) at 0xC2, 60 bytes, CRC-16 block check in the last two bytes."""
+
+    ir_rx_tag: int = 0
+    ir_rx_sender: int = 255
+    ir_rx_type: int = 0
+    ir_rx_seq: int = 0
+    ir_rx_len: int = 0
+    ir_rx_sector: int = 255
+    ir_rx_payload: tuple[int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int, int] = (0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0)
+    ir_rx_mac: tuple[int, int, int, int] = (0, 0, 0, 0)
+
+    NAME: ClassVar[str] = "ir_inbox"
+    ADDRESS: ClassVar[int] = 0x60
+    OFFSET: ClassVar[int] = 0xC2
+    SIZE: ClassVar[int] = 60
+    HAS_CRC: ClassVar[bool] = True
+    WRITABLE: ClassVar[bool] = False
+    FORMAT: ClassVar[struct.Struct] = struct.Struct("<BBBBBBBBBBBBBBBBBBBBBBBBBBBBBBBBBBBBBBBBBBBBBBBBBBBBBBBBBB2s")
+    FIELDS: ClassVar[tuple[FieldSpec, ...]] = (
+        FieldSpec("ir_rx_tag", "ir_rx_tag", 1, 1.0, None, None, "int", "count"),
+        FieldSpec("ir_rx_sender", "ir_rx_sender", 1, 1.0, None, None, "int", "count"),
+        FieldSpec("ir_rx_type", "ir_rx_type", 1, 1.0, None, None, "int", "count"),
+        FieldSpec("ir_rx_seq", "ir_rx_seq", 1, 1.0, None, None, "int", "count"),
+        FieldSpec("ir_rx_len", "ir_rx_len", 1, 1.0, None, None, "int", "count"),
+        FieldSpec("ir_rx_sector", "ir_rx_sector", 1, 1.0, None, None, "int", "count"),
+        FieldSpec("ir_rx_payload", "ir_rx_payload", 48, 1.0, None, None, "int", ""),
+        FieldSpec("ir_rx_mac", "ir_rx_mac", 4, 1.0, None, None, "int", ""),
     )
 
 
@@ -254,4 +329,6 @@ BLOCKS = {
     "config": Config,
     "telemetry": Telemetry,
     "diagnostics": Diagnostics,
+    "ir_outbox": IrOutbox,
+    "ir_inbox": IrInbox,
 }

@@ -19,9 +19,9 @@
 #define RNB_I2C_ADDRESS 0x60u
 #define RNB_MAGIC 0x4252424Bu
 #define RNB_PROTO_MAJOR 2u
-#define RNB_PROTO_MINOR 1u
-#define RNB_LAYOUT_HASH 0x5A54B9C9u
-#define RNB_MAP_SIZE 130u
+#define RNB_PROTO_MINOR 2u
+#define RNB_LAYOUT_HASH 0x8F5052BEu
+#define RNB_MAP_SIZE 254u
 #define RNB_MAX_BLOCK_BYTES 64u
 
 /* enum sector_class */
@@ -52,7 +52,12 @@ typedef enum {
 #define RNB_STATUS_BROWN_OUT (1u << 6) /* the last reset followed a supply brown-out */
 #define RNB_STATUS_SENSOR_FAULT (1u << 7) /* at least one ranging sensor does not answer (see sensor_ok) */
 #define RNB_STATUS_EMITTER_OFF (1u << 8) /* IR emission is disabled: other robots see this one as an obstacle */
-#define RNB_STATUS_STICKY_MASK 0x007Eu
+#define RNB_STATUS_IR_SENT (1u << 9) /* a data frame from the IR outbox went on air whole */
+#define RNB_STATUS_IR_RECEIVED (1u << 10) /* the IR inbox holds a frame not yet consumed (ir_rx_tag != 0) */
+#define RNB_STATUS_IR_CRC_FAILED (1u << 11) /* an IR data frame was heard whole but its CRC-16 did not match (err_ir_crc) */
+#define RNB_STATUS_IR_COLLIDED (1u << 12) /* an IR data frame was broken by another transmission: one heard broken after its header, or this board's own frame aborted because another carrier appeared in its spaces (err_ir_collision) */
+#define RNB_STATUS_IR_TX_BUSY (1u << 13) /* the IR outbox holds a frame waiting for the channel or on air */
+#define RNB_STATUS_STICKY_MASK 0x1A7Eu
 
 /* register offsets, counts, limits (raw) and scales (SI per raw count) */
 #define RNB_REG_LEGACY_LEVEL 0x00u /* u8[8] ro [count] */
@@ -70,9 +75,7 @@ typedef enum {
 #define RNB_REG_EMITTER_ENABLE 0x1Au /* u8 rw */
 #define RNB_REG_EMITTER_ENABLE_MIN (0)
 #define RNB_REG_EMITTER_ENABLE_MAX (1)
-#define RNB_REG_COMMAND_RESERVED 0x1Bu /* u8 rw */
-#define RNB_REG_COMMAND_RESERVED_MIN (0)
-#define RNB_REG_COMMAND_RESERVED_MAX (0)
+#define RNB_REG_IR_RX_CONSUME 0x1Bu /* u8 rw [count] */
 #define RNB_REG_COMMAND_CRC 0x1Cu /* crc16 rw */
 #define RNB_REG_COMMAND_TIMEOUT_MS 0x20u /* u16 rw [s] */
 #define RNB_REG_COMMAND_TIMEOUT_MS_SCALE 0.001f /* 0.001 s per count */
@@ -138,7 +141,34 @@ typedef enum {
 #define RNB_REG_RESET_CAUSE_MIN (0)
 #define RNB_REG_RESET_CAUSE_MAX (5)
 #define RNB_REG_DIAGNOSTICS_RESERVED 0x7Fu /* u8 ro */
-#define RNB_REG_DIAGNOSTICS_CRC 0x80u /* crc16 ro */
+#define RNB_REG_ERR_IR_CRC 0x80u /* u16 ro */
+#define RNB_REG_ERR_IR_COLLISION 0x82u /* u16 ro */
+#define RNB_REG_ERR_IR_DROPPED 0x84u /* u16 ro */
+#define RNB_REG_DIAGNOSTICS_CRC 0x86u /* crc16 ro */
+#define RNB_REG_IR_TX_SEND 0x88u /* u8 wo */
+#define RNB_REG_IR_TX_SEND_MIN (0)
+#define RNB_REG_IR_TX_SEND_MAX (1)
+#define RNB_REG_IR_TX_TYPE 0x89u /* u8 wo [count] */
+#define RNB_REG_IR_TX_SEQ 0x8Au /* u8 wo [count] */
+#define RNB_REG_IR_TX_LEN 0x8Bu /* u8 wo [count] */
+#define RNB_REG_IR_TX_LEN_MIN (0)
+#define RNB_REG_IR_TX_LEN_MAX (48)
+#define RNB_REG_IR_TX_PAYLOAD 0x8Cu /* u8[48] wo */
+#define RNB_REG_IR_TX_PAYLOAD_COUNT 48u
+#define RNB_REG_IR_TX_MAC 0xBCu /* u8[4] wo */
+#define RNB_REG_IR_TX_MAC_COUNT 4u
+#define RNB_REG_IR_OUTBOX_CRC 0xC0u /* crc16 wo */
+#define RNB_REG_IR_RX_TAG 0xC2u /* u8 ro [count] */
+#define RNB_REG_IR_RX_SENDER 0xC3u /* u8 ro [count] */
+#define RNB_REG_IR_RX_TYPE 0xC4u /* u8 ro [count] */
+#define RNB_REG_IR_RX_SEQ 0xC5u /* u8 ro [count] */
+#define RNB_REG_IR_RX_LEN 0xC6u /* u8 ro [count] */
+#define RNB_REG_IR_RX_SECTOR 0xC7u /* u8 ro [count] */
+#define RNB_REG_IR_RX_PAYLOAD 0xC8u /* u8[48] ro */
+#define RNB_REG_IR_RX_PAYLOAD_COUNT 48u
+#define RNB_REG_IR_RX_MAC 0xF8u /* u8[4] ro */
+#define RNB_REG_IR_RX_MAC_COUNT 4u
+#define RNB_REG_IR_INBOX_CRC 0xFCu /* crc16 ro */
 
 /* block legacy (legacy): 0x00..0x07, 8 bytes */
 #define RNB_BLOCK_LEGACY_OFFSET 0x00u
@@ -180,13 +210,13 @@ _Static_assert(offsetof(rnb_identity_t, identity_crc) == 0x0Eu, "identity.identi
 typedef struct __attribute__((packed)) {
     uint16_t status_clear;
     uint8_t emitter_enable;
-    uint8_t command_reserved;
+    uint8_t ir_rx_consume;
     uint8_t command_crc[2]; /* block check, big-endian (kobot_block_crc) */
 } rnb_command_t;
 _Static_assert(sizeof(rnb_command_t) == 6u, "command: size");
 _Static_assert(offsetof(rnb_command_t, status_clear) == 0x00u, "command.status_clear: offset");
 _Static_assert(offsetof(rnb_command_t, emitter_enable) == 0x02u, "command.emitter_enable: offset");
-_Static_assert(offsetof(rnb_command_t, command_reserved) == 0x03u, "command.command_reserved: offset");
+_Static_assert(offsetof(rnb_command_t, ir_rx_consume) == 0x03u, "command.ir_rx_consume: offset");
 _Static_assert(offsetof(rnb_command_t, command_crc) == 0x04u, "command.command_crc: offset");
 
 /* block config (config): 0x20..0x2B, 12 bytes */
@@ -251,9 +281,9 @@ _Static_assert(offsetof(rnb_telemetry_t, nearest_robot_id) == 0x3Cu, "telemetry.
 _Static_assert(offsetof(rnb_telemetry_t, telemetry_reserved2) == 0x3Du, "telemetry.telemetry_reserved2: offset");
 _Static_assert(offsetof(rnb_telemetry_t, telemetry_crc) == 0x3Eu, "telemetry.telemetry_crc: offset");
 
-/* block diagnostics (diagnostics): 0x70..0x81, 18 bytes */
+/* block diagnostics (diagnostics): 0x70..0x87, 24 bytes */
 #define RNB_BLOCK_DIAGNOSTICS_OFFSET 0x70u
-#define RNB_BLOCK_DIAGNOSTICS_SIZE 18u
+#define RNB_BLOCK_DIAGNOSTICS_SIZE 24u
 typedef struct __attribute__((packed)) {
     uint16_t err_crc;
     uint16_t err_rejected;
@@ -264,9 +294,12 @@ typedef struct __attribute__((packed)) {
     uint16_t err_sensor;
     uint8_t reset_cause;
     uint8_t diagnostics_reserved;
+    uint16_t err_ir_crc;
+    uint16_t err_ir_collision;
+    uint16_t err_ir_dropped;
     uint8_t diagnostics_crc[2]; /* block check, big-endian (kobot_block_crc) */
 } rnb_diagnostics_t;
-_Static_assert(sizeof(rnb_diagnostics_t) == 18u, "diagnostics: size");
+_Static_assert(sizeof(rnb_diagnostics_t) == 24u, "diagnostics: size");
 _Static_assert(offsetof(rnb_diagnostics_t, err_crc) == 0x00u, "diagnostics.err_crc: offset");
 _Static_assert(offsetof(rnb_diagnostics_t, err_rejected) == 0x02u, "diagnostics.err_rejected: offset");
 _Static_assert(offsetof(rnb_diagnostics_t, err_clamped) == 0x04u, "diagnostics.err_clamped: offset");
@@ -276,7 +309,56 @@ _Static_assert(offsetof(rnb_diagnostics_t, err_i2c_reset) == 0x0Au, "diagnostics
 _Static_assert(offsetof(rnb_diagnostics_t, err_sensor) == 0x0Cu, "diagnostics.err_sensor: offset");
 _Static_assert(offsetof(rnb_diagnostics_t, reset_cause) == 0x0Eu, "diagnostics.reset_cause: offset");
 _Static_assert(offsetof(rnb_diagnostics_t, diagnostics_reserved) == 0x0Fu, "diagnostics.diagnostics_reserved: offset");
-_Static_assert(offsetof(rnb_diagnostics_t, diagnostics_crc) == 0x10u, "diagnostics.diagnostics_crc: offset");
+_Static_assert(offsetof(rnb_diagnostics_t, err_ir_crc) == 0x10u, "diagnostics.err_ir_crc: offset");
+_Static_assert(offsetof(rnb_diagnostics_t, err_ir_collision) == 0x12u, "diagnostics.err_ir_collision: offset");
+_Static_assert(offsetof(rnb_diagnostics_t, err_ir_dropped) == 0x14u, "diagnostics.err_ir_dropped: offset");
+_Static_assert(offsetof(rnb_diagnostics_t, diagnostics_crc) == 0x16u, "diagnostics.diagnostics_crc: offset");
+
+/* block ir_outbox (bridge): 0x88..0xC1, 58 bytes */
+#define RNB_BLOCK_IR_OUTBOX_OFFSET 0x88u
+#define RNB_BLOCK_IR_OUTBOX_SIZE 58u
+typedef struct __attribute__((packed)) {
+    uint8_t ir_tx_send;
+    uint8_t ir_tx_type;
+    uint8_t ir_tx_seq;
+    uint8_t ir_tx_len;
+    uint8_t ir_tx_payload[48];
+    uint8_t ir_tx_mac[4];
+    uint8_t ir_outbox_crc[2]; /* block check, big-endian (kobot_block_crc) */
+} rnb_ir_outbox_t;
+_Static_assert(sizeof(rnb_ir_outbox_t) == 58u, "ir_outbox: size");
+_Static_assert(offsetof(rnb_ir_outbox_t, ir_tx_send) == 0x00u, "ir_outbox.ir_tx_send: offset");
+_Static_assert(offsetof(rnb_ir_outbox_t, ir_tx_type) == 0x01u, "ir_outbox.ir_tx_type: offset");
+_Static_assert(offsetof(rnb_ir_outbox_t, ir_tx_seq) == 0x02u, "ir_outbox.ir_tx_seq: offset");
+_Static_assert(offsetof(rnb_ir_outbox_t, ir_tx_len) == 0x03u, "ir_outbox.ir_tx_len: offset");
+_Static_assert(offsetof(rnb_ir_outbox_t, ir_tx_payload) == 0x04u, "ir_outbox.ir_tx_payload: offset");
+_Static_assert(offsetof(rnb_ir_outbox_t, ir_tx_mac) == 0x34u, "ir_outbox.ir_tx_mac: offset");
+_Static_assert(offsetof(rnb_ir_outbox_t, ir_outbox_crc) == 0x38u, "ir_outbox.ir_outbox_crc: offset");
+
+/* block ir_inbox (bridge): 0xC2..0xFD, 60 bytes */
+#define RNB_BLOCK_IR_INBOX_OFFSET 0xC2u
+#define RNB_BLOCK_IR_INBOX_SIZE 60u
+typedef struct __attribute__((packed)) {
+    uint8_t ir_rx_tag;
+    uint8_t ir_rx_sender;
+    uint8_t ir_rx_type;
+    uint8_t ir_rx_seq;
+    uint8_t ir_rx_len;
+    uint8_t ir_rx_sector;
+    uint8_t ir_rx_payload[48];
+    uint8_t ir_rx_mac[4];
+    uint8_t ir_inbox_crc[2]; /* block check, big-endian (kobot_block_crc) */
+} rnb_ir_inbox_t;
+_Static_assert(sizeof(rnb_ir_inbox_t) == 60u, "ir_inbox: size");
+_Static_assert(offsetof(rnb_ir_inbox_t, ir_rx_tag) == 0x00u, "ir_inbox.ir_rx_tag: offset");
+_Static_assert(offsetof(rnb_ir_inbox_t, ir_rx_sender) == 0x01u, "ir_inbox.ir_rx_sender: offset");
+_Static_assert(offsetof(rnb_ir_inbox_t, ir_rx_type) == 0x02u, "ir_inbox.ir_rx_type: offset");
+_Static_assert(offsetof(rnb_ir_inbox_t, ir_rx_seq) == 0x03u, "ir_inbox.ir_rx_seq: offset");
+_Static_assert(offsetof(rnb_ir_inbox_t, ir_rx_len) == 0x04u, "ir_inbox.ir_rx_len: offset");
+_Static_assert(offsetof(rnb_ir_inbox_t, ir_rx_sector) == 0x05u, "ir_inbox.ir_rx_sector: offset");
+_Static_assert(offsetof(rnb_ir_inbox_t, ir_rx_payload) == 0x06u, "ir_inbox.ir_rx_payload: offset");
+_Static_assert(offsetof(rnb_ir_inbox_t, ir_rx_mac) == 0x36u, "ir_inbox.ir_rx_mac: offset");
+_Static_assert(offsetof(rnb_ir_inbox_t, ir_inbox_crc) == 0x3Au, "ir_inbox.ir_inbox_crc: offset");
 
 /* the map descriptor the spec-driven register file serves (in rnb_map.c) */
 extern const kobot_map_t RNB_MAP;

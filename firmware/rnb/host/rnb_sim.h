@@ -48,7 +48,7 @@ uint32_t rnb_sim_run_us(rnb_sim_t *s, uint32_t us);
 void rnb_sim_master_write(rnb_sim_t *s, uint8_t ptr, const uint8_t *data, uint8_t n_with_crc);
 void rnb_sim_master_read(rnb_sim_t *s, uint8_t ptr, uint8_t *out, uint8_t n);
 
-/* One world for all C tests: static, because the QEMU image has 8 KB of RAM. */
+/* One world for all C tests: static, so the QEMU image (netduino2, 32 KB used) keeps it off the stack. */
 extern rnb_sim_t rnb_test_world;
 
 #endif /* RNB_SIM_H */

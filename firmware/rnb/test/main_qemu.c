@@ -1,5 +1,5 @@
 /*
- * Entry point of the core tests as a Cortex-M3 image under QEMU (stm32vldiscovery): output and
+ * Entry point of the core tests as a Cortex-M3 image under QEMU (netduino2: an STM32F205 Cortex-M3 at the F1 addresses, 32 KB of RAM used): output and
  * exit status through ARM semihosting (firmware/common/cm3_semihost.h), so qemu-system-arm exits
  * with the result. With the command line "cycles" (make cycles: qemu -icount shift=0 -append
  * cycles) it measures instead, in instructions, the sections that used to run with the I2C slave

@@ -6,7 +6,7 @@
 #include "rnb_check.h"
 #include "vl6180x.h"
 
-/* The sensors of the shared test world (the QEMU image has 8 KB of RAM for all tests). */
+/* The sensors of the shared test world (one static world for all tests, as on the QEMU image). */
 static fake_bus_t *const bus = &rnb_test_world.bus;
 
 static const vl6180x_timing_t timing = {RNB_TOF_DEFAULT_CONVERGENCE_MS, RNB_TOF_DEFAULT_AVERAGING};
