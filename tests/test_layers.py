@@ -163,11 +163,6 @@ ALLOWED = {
     ("function", "sim/engine.py", "simulate"),                  # simspeed
     ("function", "world/contacts.py", "solve_contacts"),        # simspeed
     ("file", "controller/robot.py"),                            # stackspeed
-    ("file", "emulator/stm32/machine.py"),                      # fwspeed
-    ("function", "emulator/stm32/machine.py", "__init__"),      # fwspeed
-    ("function", "emulator/stm32/machine.py", "map"),           # fwspeed
-    ("file", "emulator/stm32/i2c.py"),                          # fwspeed
-    ("function", "emulator/stm32/i2c.py", "write32"),           # fwspeed
     ("file", "controller/behaviours/params.py"),                # rooms
     ("file", "controller/comms.py"),                            # rooms
     ("file", "controller/supervision.py"),                      # rooms

@@ -43,49 +43,41 @@ one at the n-th byte the peripheral moves.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
-from kobot.emulator.stm32.cortex import TQ_HZ
 from kobot.emulator.stm32.gpio import Line
+from kobot.emulator.stm32.i2c_defs import (
+    ACK,
+    ADD10,
+    ADDR,
+    ARLO,
+    BERR,
+    BTF,
+    BUSY,
+    DEFAULT_READING,
+    INJECTIONS,
+    MSL,
+    PE,
+    READINGS,
+    RXNE,
+    SB,
+    SR1_ERRORS,
+    START,
+    STOP,
+    STOPF,
+    SWRST,
+    TRA,
+    TXE,
+    Reading,
+)
+from kobot.emulator.stm32.i2c_master import MasterSide
+from kobot.emulator.stm32.i2c_slave import SlaveSide
 from kobot.emulator.stm32.system import Periph
 
-SB, ADDR, BTF, ADD10, STOPF, RXNE, TXE = 1, 2, 4, 8, 16, 64, 128
-BERR, ARLO, AF, OVR, PECERR, TIMEOUT = 1 << 8, 1 << 9, 1 << 10, 1 << 11, 1 << 12, 1 << 14
-SR1_ERRORS = BERR | ARLO | AF | OVR | PECERR | TIMEOUT | (1 << 15)
-MSL, BUSY, TRA = 1, 2, 4
-PE, NOSTRETCH, START, STOP, ACK, POS, SWRST = 1, 1 << 7, 1 << 8, 1 << 9, 1 << 10, 1 << 11, 1 << 15
-INJECTIONS = ("berr", "arlo", "misplaced_start", "misplaced_stop")
+__all__ = ["DEFAULT_READING", "INJECTIONS", "READINGS", "I2c", "Reading"]
 
 
-@dataclass(frozen=True)
-class Reading:
-    """One answer to each question RM0008 leaves open (see the module docstring)."""
-
-    addr_clear: str = "seen"          # "seen" | "any"
-    flush_dr_on_nack: bool = False
-    ninth_clock: str = "start"        # "start" | "sample" | "end"
-
-    def __post_init__(self) -> None:
-        if self.addr_clear not in ("seen", "any"):
-            raise ValueError(f"addr_clear: {self.addr_clear!r} is not 'seen' or 'any'")
-        if self.ninth_clock not in ("start", "sample", "end"):
-            raise ValueError(f"ninth_clock: {self.ninth_clock!r} is not start/sample/end")
-
-    @property
-    def name(self) -> str:
-        return (f"addr_{self.addr_clear}-{'flush' if self.flush_dr_on_nack else 'keep'}_dr-"
-                f"ninth_{self.ninth_clock}")
-
-
-DEFAULT_READING = Reading()
-# each reading in turn (every other option at its default), then all the adversarial ones at once
-READINGS = (DEFAULT_READING, Reading(addr_clear="any"), Reading(flush_dr_on_nack=True),
-            Reading(ninth_clock="sample"), Reading(ninth_clock="end"),
-            Reading(addr_clear="any", flush_dr_on_nack=True, ninth_clock="end"))
-
-
-class I2c(Periph):
+class I2c(SlaveSide, MasterSide, Periph):
     poll_regs = (0x00, 0x14, 0x18)
+
     def __init__(self, m, rcc, n: int, clock, port, scl: int, sda: int, irq_ev: int,
                  irq_er: int) -> None:
         super().__init__(m, rcc)
@@ -297,308 +289,6 @@ class I2c(Periph):
             self.hold_since = self.m.t
             self._drive()
 
-    def _release_check(self) -> None:
-        """Re-evaluate a stretch after a register access."""
-        h = self.hold
-        if h is None:
-            return
-        if h == "addr" and not self.sr1 & ADDR:
-            if self.mode == "slave_tx":
-                if self.dr is not None:
-                    self.shift, self.dr = self.dr, None
-                    self.sr1 |= TXE
-                    self._hold(None)
-                else:
-                    self.hold = "tx_empty"
-            else:
-                self._hold(None)
-        elif h == "tx_empty" and self.dr is not None:
-            self.shift, self.dr = self.dr, None
-            self.sr1 |= TXE
-            self.sr1 &= ~BTF
-            self._hold(None)
-        elif h == "rx_full" and not self.sr1 & RXNE:
-            self.dr, self.rx_shift = self.rx_shift, None
-            self.sr1 |= RXNE
-            self.sr1 &= ~BTF
-            self._hold(None)
-
-    # ---------------------------------------------------------------- slave side (bus events)
-    def enabled(self) -> bool:
-        return bool(self.cr1 & PE) and self.clocked()
-
-    def bus_start(self) -> None:
-        self._flush_ninth()
-        if self.enabled() and not self.busy_stuck:
-            self.sr2 |= BUSY
-            if self.mode != "slave_tx" or self.dr is None:
-                self.sr1 &= ~TXE  # cleared by hardware after a start (26.6.6)
-
-    def bus_address(self, addr7: int, read: bool) -> bool:
-        """The master sent an address; True when this slave acknowledges it (the ninth clock
-        starts now: ADDR rises where the reading puts it)."""
-        self._flush_ninth()
-        if not self.enabled() or self.mode == "master" or self.busy_stuck:
-            return False  # with the ES096 lock-up the filters show no START: deaf
-        own = (self.oar1 >> 1) & 0x7F
-        own2 = (self.oar2 >> 1) & 0x7F if self.oar2 & 1 else None
-        if addr7 != own and addr7 != own2:
-            return False
-        if not self.cr1 & ACK:
-            return False
-        # a receiver byte left in the shift register when a repeated start comes is lost
-        self.mode = "slave_tx" if read else "slave_rx"
-        self.sr2 = (self.sr2 | BUSY) & ~TRA | (TRA if read else 0)
-
-        def addr_flags():
-            self.sr1 |= ADDR
-            if read and self.dr is None:
-                self.sr1 |= TXE
-            if not self.cr1 & NOSTRETCH:
-                self._hold("addr")
-            self._irq()
-        self._at_ninth(addr_flags)
-        return True
-
-    def scl_hold_reason(self) -> str | None:
-        return self.hold
-
-    def bus_write(self, byte: int) -> bool:
-        """The master clocked eight data bits into this slave receiver; returns the ACK the
-        peripheral gives on the ninth clock (False while it stretches: ask again on release)."""
-        self._flush_ninth()
-        if self.mode != "slave_rx":
-            return False
-        self._byte_moved()
-        if self.mode != "slave_rx":  # an injected error ended the transfer on this byte
-            return False
-        if self.reading.ninth_clock != "start":
-            # the byte is acknowledged, its flags rise later in the ninth clock (and a DR still
-            # full then stretches SCL after the acknowledge, not before it)
-            ack = bool(self.cr1 & ACK)
-            self._at_ninth(lambda: self._rx_byte(byte))
-            return ack
-        return self._rx_byte(byte)
-
-    def _rx_byte(self, byte: int) -> bool:
-        if self.mode != "slave_rx":
-            return False
-        if not self.sr1 & RXNE:  # the byte moves to DR whatever DR held (a stale TX byte)
-            self.dr = byte
-            self.sr1 |= RXNE
-            self._irq()
-            return bool(self.cr1 & ACK)
-        # DR still full: BTF, SCL held low (before the acknowledge with ninth_clock "start")
-        # until DR is read
-        self.rx_shift = byte
-        self.sr1 |= BTF
-        if self.cr1 & NOSTRETCH:
-            self.sr1 |= OVR
-            self.rx_shift = None
-        else:
-            self._hold("rx_full")
-        self._irq()
-        return bool(self.cr1 & ACK)
-
-    def bus_read(self) -> int:
-        """The master clocks out the byte in the shift register."""
-        self._flush_ninth()
-        if self.mode != "slave_tx" or self.shift is None:
-            return 0xFF  # nothing driven: SDA stays high
-        b = self.shift
-        self.shift = None
-        self._byte_moved()
-        if self.mode != "slave_tx":  # an injected ARLO: the slave let go of SDA mid-byte
-            return 0xFF
-        return b
-
-    def bus_ack(self, ack: bool) -> None:
-        """The master's acknowledge of the byte just read (the ninth clock starts now)."""
-        self._flush_ninth()
-        if self.mode != "slave_tx":
-            return
-        self._at_ninth(lambda: self._master_acked(ack))
-
-    def _master_acked(self, ack: bool) -> None:
-        if self.mode != "slave_tx":
-            return
-        if not ack:
-            self.sr1 |= AF
-            self.sr1 &= ~TXE
-            if self.flush_dr_on_nack:
-                self.dr = None
-            self.mode = "idle"
-            self._irq()
-            return
-        if self.dr is not None:
-            self.shift, self.dr = self.dr, None
-            self.sr1 |= TXE
-        else:
-            self.sr1 |= BTF
-            if not self.cr1 & NOSTRETCH:
-                self._hold("tx_empty")
-        self._irq()
-
-    def bus_stop(self) -> None:
-        self._flush_ninth()
-        if not self.enabled() or self.busy_stuck:
-            return
-        if self.mode == "slave_tx" or self.sr2 & TRA:
-            self.sr1 &= ~BTF  # BTF: "cleared by hardware after a ... stop condition in
-            # transmission" (26.6.6); in reception it stays until SR1 then DR is accessed
-        self.sr1 &= ~TXE  # TXE: "cleared ... by hardware after a start or a stop condition"
-        self.sr2 &= ~(BUSY | TRA)
-        if self.mode == "slave_rx" or (self.mode == "idle" and self.sr1 & ADDR):
-            self.sr1 |= STOPF
-        if self.mode != "master":
-            self.mode = "idle"
-        self._irq()
-
-    # ---------------------------------------------------------------- master side
-    def _byte_tq(self) -> int:
-        """Nine SCL periods at the rate CCR sets (RM0008 26.6.8)."""
-        pclk = self.rcc.pclk1_hz()
-        ccr = self.ccr & 0xFFF
-        if self.ccr & (1 << 15):  # fast mode
-            period_clks = ccr * (25 if self.ccr & (1 << 14) else 3)
-        else:
-            period_clks = ccr * 2
-        period_clks = max(period_clks, 4) + 2 * max(self.trise - 1, 0) // 2
-        return 9 * TQ_HZ // pclk * period_clks
-
-    def _master_after(self, n_bytes: float, fn) -> None:
-        if self._ev:
-            self._ev.cancel()
-        self._ev = self.m.schedule(self.m.t + int(self._byte_tq() * n_bytes), fn)
-
-    def _master_start(self) -> None:
-        if self.busy_stuck or (self.sr2 & BUSY and self.mode != "master"):
-            return  # the bus looks busy: START waits (forever, with the lock-up)
-        self.mode = "master"
-        self.sr2 |= MSL | BUSY
-        self.master_log.append((self.m.t, "START"))
-        self._master_after(0.25, self._sb)
-
-    def _sb(self) -> None:
-        self.cr1 &= ~START
-        self.sr1 &= ~(BTF | TXE)  # cleared by hardware after a START (RM0008 26.6.6)
-        self.sr1 |= SB
-        self._irq()
-
-    def _master_addr(self, byte: int) -> None:
-        addr7, read = byte >> 1, bool(byte & 1)
-        dev = self.bus_devices
-        self.master_log.append((self.m.t, f"ADDR {addr7:#x}{'R' if read else 'W'}"))
-
-        def done():
-            ack = dev is not None and dev.i2c_address(addr7, read)
-            if not ack:
-                self.sr1 |= AF
-                self.master_dev = None
-            else:
-                self.master_dev = dev
-                self.master_reading = read
-                self.sr1 |= ADDR
-                self.sr2 = (self.sr2 & ~TRA) | (0 if read else TRA)
-                if not read:
-                    self.sr1 |= TXE
-            self._irq()
-        self._master_after(1, done)
-
-    def _master_tx(self) -> None:
-        """Move DR to the shift register and clock it out."""
-        if self.master_dev is None or self.dr is None or self._ev_busy:
-            return
-        byte, self.dr = self.dr, None
-        self.sr1 |= TXE
-        self.sr1 &= ~BTF
-        self._ev_busy = True
-        dev = self.master_dev
-
-        def done():
-            self._ev_busy = False
-            ack = dev.i2c_write(byte)
-            self._byte_moved()
-            if self.mode != "master":  # an injected ARLO took the bus away
-                return
-            if not ack:
-                self.sr1 |= AF
-            elif self.dr is not None:
-                self._master_tx()
-            else:
-                self.sr1 |= BTF
-            self._finish_stop()
-            self._irq()
-        self._master_after(1, done)
-        self._irq()
-
-    _ev_busy = False
-
-    def _master_rx_next(self) -> None:
-        """Clock in the next byte unless DR and the shift register are full (BTF stall)."""
-        if self.master_dev is None or self._ev_busy or self.mode != "master":
-            return
-        if self.rx_shift is not None:
-            return
-        dev = self.master_dev
-        self._ev_busy = True
-
-        def done():
-            self._ev_busy = False
-            # the ACK bit goes out after the byte: decided by ACK (and POS for the next byte)
-            nack = not self.cr1 & ACK or (self.cr1 & POS and self._pos_nack)
-            b = dev.i2c_read(not nack)
-            self._byte_moved()
-            if self.mode != "master":  # an injected ARLO took the bus away
-                return
-            if self.dr is None:
-                self.dr = b
-                self.sr1 |= RXNE
-            else:
-                self.rx_shift = b
-                self.sr1 |= BTF
-            if nack:
-                self.master_dev = None  # after a NACK the slave stops driving
-            self._finish_stop()
-            self._irq()
-            if (self.dr is None or self.rx_shift is None) and self.master_dev is not None:
-                self._master_rx_next()
-        self._master_after(1, done)
-
-    _pos_nack = False
-
-    def _finish_stop(self) -> None:
-        if self.cr1 & STOP and not self._ev_busy:
-            self._generate_stop()
-        elif self.cr1 & START and not self._ev_busy and self.mode == "master" and \
-                not (self.master_reading and self.master_dev is not None):
-            self._master_after(0.25, self._sb)
-
-    def _generate_stop(self) -> None:
-        def done():
-            self._stop_ev = None
-            self.cr1 &= ~STOP
-            # BTF: "cleared by hardware after a start or a stop condition in transmission"
-            # (26.6.6): not after a STOP that ends a reception; TXE (transmitter only) with it
-            if self.sr2 & TRA:
-                self.sr1 &= ~(BTF | TXE)
-            self.sr2 &= ~(MSL | BUSY | TRA)
-            self.mode = "idle"
-            if self.bus_devices is not None:
-                self.bus_devices.i2c_stop()
-            self.master_dev = None
-            self.master_log.append((self.m.t, "STOP"))
-            self._irq()
-            if self._start_after_stop:
-                self._start_after_stop = False
-                self._master_start()
-        if self._stop_ev is None:
-            self._stop_ev = self.m.schedule(self.m.t + self._byte_tq() * 15 // 100, done)
-
-    _stop_ev = None
-    _start_after_stop = False
-    _ninth_ev = None
-
     # ---------------------------------------------------------------- registers
     def read32(self, off: int) -> int:
         if off == 0x00:
@@ -656,65 +346,9 @@ class I2c(Periph):
             return self.trise
         return 0
 
-    def _master_rx_begin(self) -> None:
-        self._pos_nack = bool(self.cr1 & POS)
-        self._master_rx_next()
-
     def write32(self, off: int, v: int) -> None:
         if off == 0x00:
-            if v & SWRST:
-                self.cr1 = SWRST
-                stuck = self.busy_stuck and len(self._es096_seen) < 4
-                self.sr1 = 0
-                self.sr2 = BUSY if stuck else 0
-                self.busy_stuck = stuck
-                self.mode = "idle"
-                self.dr = self.shift = self.rx_shift = None
-                if self._ninth_ev is not None:
-                    self._ninth_ev.cancel()
-                    self._ninth_ev = None
-                if self._ev:
-                    self._ev.cancel()
-                self._ev_busy = False
-                self.hold = None
-                self._drive()
-                self._irq()
-                return
-            old = self.cr1
-            if self._stop_ev is not None and (v ^ old) & 0xBFFF:
-                # RM0008 26.6.1: no CR1 write while START/STOP/PEC are pending. What the
-                # silicon does then is not documented: recorded, and a START waits for the STOP
-                self.violations.append((self.m.t, "CR1 written while STOP pending"))
-                if v & START and not old & START:
-                    self._start_after_stop = True
-                    v &= ~START
-                v |= STOP
-            self.cr1 = v & 0xBFFF
-            if not v & PE:
-                # PE = 0 resets the state machine but not BUSY's filter, nor SR bits (26.6.1)
-                self.cr1 &= ~(START | STOP | ACK)
-                self.mode = "idle" if self.mode != "master" else self.mode
-                if self.hold:
-                    self.hold = None
-                    self._drive()
-            if self._sr1_read and self.sr1 & STOPF:
-                self.sr1 &= ~STOPF  # SR1 read then CR1 write clears STOPF
-            self._sr1_read = False
-            if self.cr1 & PE:
-                if v & START and not old & START:
-                    if self.mode == "master" and (self._ev_busy or self.master_dev):
-                        pass  # repeated start after the current byte (_finish_stop)
-                    if self.mode != "master":
-                        self._master_start()
-                    elif not self._ev_busy and not (self.master_reading and self.master_dev):
-                        self.master_log.append((self.m.t, "RESTART"))
-                        self._master_after(0.25, self._sb)
-                if v & STOP and not old & STOP and self.mode == "master" and not self._ev_busy:
-                    if self.master_dev is not None and self.master_reading:
-                        pass  # after the byte being received (its ACK bit is a NACK)
-                    else:
-                        self._generate_stop()
-            self._irq()
+            self._write_cr1(v)
         elif off == 0x04:
             self.cr2 = v & 0x1F3F
             self._irq()
@@ -723,21 +357,7 @@ class I2c(Periph):
         elif off == 0x0C:
             self.oar2 = v & 0xFF
         elif off == 0x10:
-            if self.sr1 & SB and self._sr1_read:  # SR1 read then DR write clears SB
-                self.sr1 &= ~SB
-                self._sr1_read = False
-                self._master_addr(v & 0xFF)
-                self._irq()
-                return
-            self.dr = v & 0xFF
-            self.sr1 &= ~TXE
-            if self._sr1_read:
-                self.sr1 &= ~BTF
-            self._sr1_read = False
-            if self.mode == "master" and not self.sr1 & ADDR:
-                self._master_tx()
-            self._release_check()
-            self._irq()
+            self._write_dr(v)
         elif off == 0x14:
             self.sr1 &= v | ~SR1_ERRORS  # error flags: rc_w0
             self._irq()
@@ -746,3 +366,83 @@ class I2c(Periph):
                 self.ccr = v & 0xCFFF
         elif off == 0x20 and not self.cr1 & PE:
             self.trise = v & 0x3F
+
+    def _software_reset(self) -> None:
+        """CR1.SWRST: the peripheral's state machine and flags reset; BUSY stays with the
+        ES096 lock-up unless its GPIO sequence was run first."""
+        self.cr1 = SWRST
+        stuck = self.busy_stuck and len(self._es096_seen) < 4
+        self.sr1 = 0
+        self.sr2 = BUSY if stuck else 0
+        self.busy_stuck = stuck
+        self.mode = "idle"
+        self.dr = self.shift = self.rx_shift = None
+        if self._ninth_ev is not None:
+            self._ninth_ev.cancel()
+            self._ninth_ev = None
+        if self._ev:
+            self._ev.cancel()
+        self._ev_busy = False
+        self.hold = None
+        self._drive()
+        self._irq()
+
+    def _write_cr1(self, v: int) -> None:
+        if v & SWRST:
+            self._software_reset()
+            return
+        old = self.cr1
+        if self._stop_ev is not None and (v ^ old) & 0xBFFF:
+            # RM0008 26.6.1: no CR1 write while START/STOP/PEC are pending. What the
+            # silicon does then is not documented: recorded, and a START waits for the STOP
+            self.violations.append((self.m.t, "CR1 written while STOP pending"))
+            if v & START and not old & START:
+                self._start_after_stop = True
+                v &= ~START
+            v |= STOP
+        self.cr1 = v & 0xBFFF
+        if not v & PE:
+            # PE = 0 resets the state machine but not BUSY's filter, nor SR bits (26.6.1)
+            self.cr1 &= ~(START | STOP | ACK)
+            self.mode = "idle" if self.mode != "master" else self.mode
+            if self.hold:
+                self.hold = None
+                self._drive()
+        if self._sr1_read and self.sr1 & STOPF:
+            self.sr1 &= ~STOPF  # SR1 read then CR1 write clears STOPF
+        self._sr1_read = False
+        if self.cr1 & PE:
+            self._master_cr1(v, old)
+        self._irq()
+
+    def _master_cr1(self, v: int, old: int) -> None:
+        """START and STOP written to an enabled peripheral."""
+        if v & START and not old & START:
+            if self.mode != "master":
+                self._master_start()
+            elif not self._ev_busy and not (self.master_reading and self.master_dev):
+                self.master_log.append((self.m.t, "RESTART"))
+                self._master_after(0.25, self._sb)
+            # else: a repeated start after the current byte (_finish_stop)
+        # a STOP while a byte is being received comes after it (its ACK bit is a NACK)
+        receiving = self.master_dev is not None and self.master_reading
+        if v & STOP and not old & STOP and self.mode == "master" and not self._ev_busy and \
+                not receiving:
+            self._generate_stop()
+
+    def _write_dr(self, v: int) -> None:
+        if self.sr1 & SB and self._sr1_read:  # SR1 read then DR write clears SB
+            self.sr1 &= ~SB
+            self._sr1_read = False
+            self._master_addr(v & 0xFF)
+            self._irq()
+            return
+        self.dr = v & 0xFF
+        self.sr1 &= ~TXE
+        if self._sr1_read:
+            self.sr1 &= ~BTF
+        self._sr1_read = False
+        if self.mode == "master" and not self.sr1 & ADDR:
+            self._master_tx()
+        self._release_check()
+        self._irq()

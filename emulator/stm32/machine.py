@@ -42,56 +42,17 @@ from unicorn.unicorn_py3 import unicorn as U
 
 from kobot.emulator.stm32 import cycles as cyc
 from kobot.emulator.stm32 import fasthook
-from kobot.emulator.stm32.cortex import (
-    EXC_HARDFAULT,
-    EXC_NMI,
-    EXC_RESET,
-    N_IRQ,
-    TQ_HZ,
-)
-from kobot.emulator.stm32.fasthook import (
-    MISS_FN,
-    PY_READ_FN,
-    PY_WRITE_FN,
-    BlockEntry,
-    ClockState,
-    RegEntry,
-    Region,
-    ScsState,
-)
+from kobot.emulator.stm32.cortex import N_IRQ, TQ_HZ
+from kobot.emulator.stm32.exceptions import ExceptionModel
+from kobot.emulator.stm32.fasthook import MISS_FN, PY_READ_FN, PY_WRITE_FN, BlockEntry, ClockState
 from kobot.emulator.stm32.image import FLASH_BASE, FirmwareImage
+from kobot.emulator.stm32.mmio import FOREVER, MmioBus
 
-FOREVER = (1 << 64) - 1
+__all__ = ["FLASH_SIZE", "FOREVER", "SRAM_BASE", "SRAM_SIZE", "TQ_HZ", "Event", "Machine"]
+
 FLASH_SIZE = 64 * 1024
 SRAM_BASE = 0x2000_0000
 SRAM_SIZE = 20 * 1024
-
-
-_FRAME = struct.Struct("<8I")
-_REG_FRAME = (A.UC_ARM_REG_R0, A.UC_ARM_REG_R1, A.UC_ARM_REG_R2, A.UC_ARM_REG_R3,
-              A.UC_ARM_REG_R12, A.UC_ARM_REG_LR)
-
-
-class _RegBatch:
-    """Several core registers read or written in one call of the C API."""
-
-    def __init__(self, uch, regs) -> None:
-        n = len(regs)
-        self.uch, self.n = uch, n
-        self.ids = (ctypes.c_int32 * n)(*regs)
-        self.vals = (ctypes.c_uint64 * n)()
-        base = ctypes.addressof(self.vals)
-        self.ptrs = (ctypes.c_void_p * n)(*[base + 8 * i for i in range(n)])
-
-    def read(self) -> list[int]:
-        U.uclib.uc_reg_read_batch(self.uch, self.ids, self.ptrs, self.n)
-        return [v & 0xFFFFFFFF for v in self.vals]  # the upper halves are never written
-
-    def write(self, values) -> None:
-        vals = self.vals
-        for i, v in enumerate(values):
-            vals[i] = v & 0xFFFFFFFF
-        U.uclib.uc_reg_write_batch(self.uch, self.ids, self.ptrs, self.n)
 
 
 class Event:
@@ -104,7 +65,7 @@ class Event:
         self.cancelled = True
 
 
-class Machine:
+class Machine(ExceptionModel, MmioBus):
     """The CPU, memory, interrupt controller and scheduler; peripherals attach with ``map``."""
 
     def __init__(self, image: FirmwareImage, fast_hook: bool = True,
@@ -113,8 +74,8 @@ class Machine:
         self.cycle_model = cycle_model
         self.uc = uc = Uc(UC_ARCH_ARM, UC_MODE_THUMB | UC_MODE_MCLASS)
         uc.ctl_set_cpu_model(A.UC_CPU_ARM_CORTEX_M3)
-        uc.mem_map(FLASH_BASE, FLASH_SIZE)
         flash = image.flash[:FLASH_SIZE]
+        uc.mem_map(FLASH_BASE, FLASH_SIZE)
         uc.mem_write(FLASH_BASE, flash)
         uc.mem_map(0, FLASH_SIZE)  # boot from main flash: aliased at 0 (BOOT0 = 0)
         uc.mem_write(0, flash)
@@ -123,25 +84,40 @@ class Machine:
         self._regbuf = ctypes.c_uint64(0)
         self._regref = ctypes.byref(self._regbuf)
         self._st = ClockState()       # t, icount, deadline: shared with the C block hook
-        self._flash_buf = ctypes.create_string_buffer(bytes(flash), FLASH_SIZE)
-        self._st.flash = ctypes.cast(self._flash_buf, ctypes.c_void_p)
-        self._st.flash_base = FLASH_BASE
-        self._st.flash_size = FLASH_SIZE
-        self._st.cycle_model = 1 if cycle_model else 0
         self._flash = flash
-        # the cycle model's per-block table (decoded once, cycles.block_cost) and the
-        # operand-dependent instructions (divides, long multiplies)
+        self._init_cycle_tables(flash)
+        self._init_state()
+        self._wfi_addrs, self._cpsie_addrs = self._scan_code(flash)
+        self._wfi_set = set(self._wfi_addrs)
+        self._batches()
+        self._install_hooks(fast_hook)
+        from kobot.emulator.stm32.core_periph import Scs
+        self.scs = Scs(self)
+        self.map(0xE000E000, 0x1000, self.scs)
+
+    def _init_cycle_tables(self, flash: bytes) -> None:
+        """The cycle model's per-block table (decoded once, cycles.block_cost) and the
+        operand-dependent instructions (divides, long multiplies), shared with the C hooks."""
+        st = self._st
+        self._flash_buf = ctypes.create_string_buffer(bytes(flash), FLASH_SIZE)
+        st.flash = ctypes.cast(self._flash_buf, ctypes.c_void_p)
+        st.flash_base = FLASH_BASE
+        st.flash_size = FLASH_SIZE
+        st.cycle_model = 1 if self.cycle_model else 0
         self._blocks = (BlockEntry * (FLASH_SIZE // 2))()
-        self._st.table = ctypes.addressof(self._blocks)
+        st.table = ctypes.addressof(self._blocks)
         self._miss_cb = MISS_FN(self._decode_block)
-        self._st.miss = ctypes.cast(self._miss_cb, ctypes.c_void_p).value
+        st.miss = ctypes.cast(self._miss_cb, ctypes.c_void_p).value
         self._dyn = (ctypes.c_int32 * (FLASH_SIZE // 2))()
         self._dyn_addrs = cyc.scan_dynamic(flash, FLASH_BASE)
         for a, kind in self._dyn_addrs:
             self._dyn[(a - FLASH_BASE) >> 1] = kind
-        self._st.dyn_kind = ctypes.addressof(self._dyn)
-        self._st.reg_read = ctypes.cast(U.uclib.uc_reg_read, ctypes.c_void_p).value
+        st.dyn_kind = ctypes.addressof(self._dyn)
+        st.reg_read = ctypes.cast(U.uclib.uc_reg_read, ctypes.c_void_p).value
         self._py_blocks: dict[tuple[int, int], cyc.BlockCost | None] = {}
+
+    def _init_state(self) -> None:
+        """Clock, scheduler, spin bookkeeping, peripheral regions and the exception state."""
         self.sysclk_hz = 8_000_000
         self.tq_per_cycle = TQ_HZ // self.sysclk_hz
         self.set_flash_timing(0, True)
@@ -155,11 +131,16 @@ class Machine:
         self.spins = 0
         self.peripherals: list = []
         self._regions: list[tuple[int, int, object]] = []
+        self._region_rd: list = []
+        self._region_wr: list = []
+        self._region_c: list = []
+        self._region_of: dict[int, int] = {}
+        self._region_cbs: list = []
+        self._published = False
         self.resets = 0
         self.reset_log: list[tuple[int, str]] = []
         self.trace_exceptions = False
         self.exception_log: list[tuple[int, int]] = []
-        # exception state
         self.ipsr = 0
         self.active: list[int] = []           # stack of active exception numbers
         self.pending = bytearray(16 + N_IRQ)  # shared with the C unmasking hook (never resized)
@@ -173,9 +154,11 @@ class Machine:
         self.vtor = 0
         self.sleeping = False
         self.locked_up = None
-        self._wfi_addrs, self._cpsie_addrs = self._scan_code(flash)
-        self._wfi_set = set(self._wfi_addrs)
-        self._batches()
+
+    def _install_hooks(self, fast_hook: bool) -> None:
+        """The block, divide and unmasking hooks (C when the compiled library loads, else their
+        Python twins), the interrupt hook and a stop at every WFI."""
+        uc = self.uc
         self._lib = lib = fasthook.load() if fast_hook else None
         self._c_hooks: list = []
         if lib is not None:
@@ -195,29 +178,9 @@ class Machine:
             for a in self._cpsie_addrs:
                 uc.hook_add(UC_HOOK_CODE, self._on_cpsie, begin=a, end=a)
             self.fast_hook = False
-        self._region_rd: list = []
-        self._region_wr: list = []
-        self._region_c: list = []
-        self._region_of: dict[int, int] = {}
-        self._region_cbs: list = []
-        self._published = False
         uc.hook_add(UC_HOOK_INTR, self._on_intr)
         for a in self._wfi_addrs:
             uc.hook_add(UC_HOOK_CODE, self._on_wfi, begin=a, end=a)
-        from kobot.emulator.stm32.core_periph import Scs
-        self.scs = Scs(self)
-        self.map(0xE000E000, 0x1000, self.scs)
-
-    def _batches(self) -> None:
-        uch = self.uc._uch
-        self._rb_entry = _RegBatch(uch, (A.UC_ARM_REG_CONTROL, A.UC_ARM_REG_PSP, A.UC_ARM_REG_MSP,
-                                         A.UC_ARM_REG_XPSR, *_REG_FRAME))
-        self._rb_masks = _RegBatch(uch, (A.UC_ARM_REG_PRIMASK, A.UC_ARM_REG_BASEPRI))
-        self._rb_dispatch = _RegBatch(uch, (A.UC_ARM_REG_LR, A.UC_ARM_REG_XPSR, A.UC_ARM_REG_PC))
-        self._rb_sps = _RegBatch(uch, (A.UC_ARM_REG_PSP, A.UC_ARM_REG_MSP, A.UC_ARM_REG_CONTROL))
-        self._rb_return = {sp: _RegBatch(uch, (*_REG_FRAME, sp))
-                           for sp in (A.UC_ARM_REG_MSP, A.UC_ARM_REG_PSP)}
-        self._rb_xpsr_pc = _RegBatch(uch, (A.UC_ARM_REG_XPSR, A.UC_ARM_REG_PC))
 
     def _c_hook(self, kind: int, fn, begin: int, end: int) -> None:
         hh = U.uc_hook_h()
@@ -286,206 +249,6 @@ class Machine:
                     cpsie.append(FLASH_BASE + i)
         return wfi, cpsie
 
-    # ------------------------------------------------------------------ peripherals & memory
-    def map(self, base: int, size: int, periph, after_write=None) -> None:
-        """Attach ``periph`` at ``base``; ``after_write`` (offsets, fn) calls ``fn()`` after a
-        write to one of those offsets (the clock-tree check)."""
-        self._regions.append((base, size, periph))
-        if periph not in self.peripherals:
-            self.peripherals.append(periph)
-
-        polls = getattr(periph, "poll_regs", ())
-        publishes = getattr(periph, "publishes", False)
-        region = len(self._region_rd)
-        st, read = self._st, periph.read
-        masks = {1: 0xFF, 2: 0xFFFF, 4: 0xFFFFFFFF}
-
-        def rd(uc, off, sz, _ud):
-            if publishes:
-                self._published = False
-            v = read(off, sz) & masks[sz]
-            # a value published as a function of time (a counter, a flag that cannot change
-            # before a known time) is not a poll: the C path answers the next reads of it
-            # without a spin check, and so must this one
-            if off in polls and self.spin_compression and not (publishes and self._published):
-                key = (st.cur_block, base + off)
-                if self._polls.get(key) == v:
-                    self._spin()
-                else:
-                    self._polls[key] = v
-            return v
-
-        def c_rd(_region, off, sz):
-            try:
-                return rd(None, off, sz, None)
-            except BaseException as exc:  # noqa: BLE001 (re-raised after emu_start)
-                self._hook_failed(exc)
-                return 0
-
-        ends_spins = getattr(periph, "ends_spins", True)
-
-        watched, check = after_write if after_write else ((), None)
-
-        write = periph.write
-
-        def wr(uc, off, sz, value, _ud):
-            write(off, sz, value)
-            if check is not None and off & ~3 in watched:
-                check()
-            if self._polls and ends_spins:
-                # a write that repeats the last one from the same code (a watchdog feed in a
-                # delay loop) does not end a spin
-                key = (st.cur_block, base + off)
-                if self._last_write.get(key) != value:
-                    self._polls.clear()
-                    self._last_write[key] = value
-
-        def c_wr(_region, off, sz, value):
-            try:
-                wr(None, off, sz, value, None)
-            except BaseException as exc:  # noqa: BLE001 (re-raised after emu_start)
-                self._hook_failed(exc)
-
-        self._region_rd.append(rd)
-        self._region_wr.append(wr)
-        self._region_of.setdefault(id(periph), region)
-        if self._lib is None:
-            self.uc.mmio_map(base, size, rd, None, wr, None)
-            self._region_c.append(None)
-            return
-        if getattr(periph, "c_scs", False):
-            self._map_scs(base, size, periph, region)
-            return
-        regs = (RegEntry * (size // 4))()
-        # one C-callable thunk per block: the C trampoline calls the model with no dispatch
-        cbs = (PY_READ_FN(c_rd), PY_WRITE_FN(c_wr))
-        self._region_cbs.append(cbs)
-        r = Region(clock=ctypes.addressof(self._st), regs=ctypes.addressof(regs),
-                   n_regs=size // 4 if publishes else 0, epoch=1,
-                   region=region, read=ctypes.cast(cbs[0], ctypes.c_void_p).value,
-                   write=ctypes.cast(cbs[1], ctypes.c_void_p).value)
-        self._region_c.append((r, regs))
-        lib = self._lib
-        status = U.uclib.uc_mmio_map(self.uc._uch, base, size,
-                                     ctypes.cast(lib.kobot_mmio_read, ctypes.c_void_p).value,
-                                     ctypes.addressof(r),
-                                     ctypes.cast(lib.kobot_mmio_write, ctypes.c_void_p).value,
-                                     ctypes.addressof(r))
-        if status != 0:
-            raise UcError(status)
-
-    def _map_scs(self, base: int, size: int, periph, region: int) -> None:
-        """The SCS with the C fast path for NVIC enable/priority writes (kobot_scs_write)."""
-        self._enabled_view = (ctypes.c_uint8 * len(self.enabled)).from_buffer(self.enabled)
-        self._prio_view = (ctypes.c_uint8 * len(self.prio)).from_buffer(self.prio)
-        c = ScsState(clock=ctypes.addressof(self._st), enabled=ctypes.addressof(self._enabled_view),
-                     prio=ctypes.addressof(self._prio_view), n_irq=N_IRQ, slow=0, region=region,
-                     write=ctypes.cast(self._py_write_cb, ctypes.c_void_p).value,
-                     read=ctypes.cast(self._py_read_cb, ctypes.c_void_p).value)
-        self._scs_c = c
-        self._region_c.append(None)
-        lib = self._lib
-        status = U.uclib.uc_mmio_map(self.uc._uch, base, size,
-                                     ctypes.cast(lib.kobot_scs_read, ctypes.c_void_p).value,
-                                     ctypes.addressof(c),
-                                     ctypes.cast(lib.kobot_scs_write, ctypes.c_void_p).value,
-                                     ctypes.addressof(c))
-        if status != 0:
-            raise UcError(status)
-
-    def scs_slow_path(self, slow: bool) -> None:
-        """Send every SCS write to the Python model (an observer watches the NVIC)."""
-        c = getattr(self, "_scs_c", None)
-        if c is not None:
-            c.slow = 1 if slow else 0
-
-    def _region_at(self, addr: int) -> tuple[int, int]:
-        for i, (base, size, _p) in enumerate(self._regions):
-            if base <= addr < base + size:
-                return i, addr - base
-        raise ValueError(f"no peripheral at 0x{addr:08x}")
-
-    def bus_write(self, addr: int, value: int, size: int = 4) -> None:
-        """A store to a peripheral register, as the core's would reach it (the model's write,
-        the spin bookkeeping and the clock-tree check included): the peripheral model API."""
-        i, off = self._region_at(addr)
-        self._region_wr[i](None, off, size, value, None)
-
-    def bus_read(self, addr: int, size: int = 4) -> int:
-        """A load from a peripheral register, as the core's would reach it."""
-        i, off = self._region_at(addr)
-        return self._region_rd[i](None, off, size, None)
-
-    def _py_read(self, region: int, off: int, size: int) -> int:
-        try:
-            return self._region_rd[region](None, off, size, None)
-        except BaseException as exc:  # noqa: BLE001 (re-raised after emu_start, as the binding does)
-            self._hook_failed(exc)
-            return 0
-
-    def _py_write(self, region: int, off: int, size: int, value: int) -> None:
-        try:
-            self._region_wr[region](None, off, size, value, None)
-        except BaseException as exc:  # noqa: BLE001
-            self._hook_failed(exc)
-
-    def _hook_failed(self, exc: BaseException) -> None:
-        if self.uc._hook_exception is None:
-            self.uc._hook_exception = exc
-        self.uc.emu_stop()
-
-    # ------------------------------------------------------------------ published registers
-    def publish(self, periph, off: int, value: int, valid_until: int = FOREVER, t0: int = 0,
-                div: int = 0, mask: int = 0xFFFFFFFF) -> None:
-        """``periph``'s register at ``off`` reads ``value + (t - t0) // div`` (``div`` 0: a
-        constant) until ``valid_until`` or until :meth:`invalidate`: the C path answers it
-        without calling the model. The model must invalidate whenever its state changes other
-        than with time (a write, an edge from the plant, a reset)."""
-        self._published = True
-        c = self._region_c[self._region_of[id(periph)]] if self._region_c else None
-        if c is None:
-            return
-        r, regs = c
-        if not r.n_regs:
-            return
-        e = regs[off >> 2]
-        e.base, e.t0, e.div, e.mask = value & 0xFFFFFFFF, t0, div, mask
-        e.valid_until = valid_until
-        e.epoch = r.epoch
-
-    def invalidate(self, periph=None) -> None:
-        """Forget what ``periph`` (all peripherals when None) published."""
-        for i, c in enumerate(self._region_c):
-            if c is not None and (periph is None or self._regions[i][2] is periph):
-                c[0].epoch += 1
-
-    @property
-    def mmio_fast_reads(self) -> int:
-        """Register reads answered from a published value, without the Python model."""
-        return self._st.mmio_fast
-
-    def _spin(self) -> None:
-        """The same status register read again from the same block with the same value and no
-        register write since: the firmware is spinning on a flag. Jump to the next scheduled
-        event if it is near (``max_spin_tq, 25 us``): the loop then sees the flag (or the time) it
-        waits for after fewer iterations; time itself stays exact (see README)."""
-        if self._best_pending() is not None:
-            # an interrupt waits (masked by PRIMASK/BASEPRI or below the running handler's
-            # priority): it is taken as soon as the loop unmasks, which a jump would delay by up
-            # to max_spin_tq (the RnB image polls TIM2 inside irq_save: its I2C1 address match
-            # was held 25 us, past what the BCM2835 master tolerates)
-            return
-        # never past the end of the run: whoever asked for it (the Pi master clocking a bit)
-        # acts at that time, and a core that ran ahead would answer it late (the RnB image's
-        # address match was seen 4-25 us late, an SCL stretch the BCM2835 does not honour)
-        target = self.deadline
-        nxt = self._next_event_t()
-        if nxt is not None:
-            target = min(target, nxt)
-        if self.t < target <= self.t + self.max_spin_tq:
-            self.spins += 1
-            self.t = target
-            self._polls.clear()
 
     def request_check(self) -> None:
         """A register write may have changed what is pending: stop at the next block and look.
@@ -619,168 +382,6 @@ class Machine:
     def _on_cpsie(self, uc, addr, size, _):
         if any(self.pending):
             self.request_check()
-
-    # ------------------------------------------------------------------ exceptions
-    def group_prio(self, exc: int) -> int:
-        if exc == EXC_RESET:
-            return -3
-        if exc == EXC_NMI:
-            return -2
-        if exc == EXC_HARDFAULT:
-            return -1
-        mask = 0xFF & ~((1 << (self.prigroup + 1)) - 1) if self.prigroup < 7 else 0
-        return (self.prio[exc] & 0xF0) & mask
-
-    def exec_prio(self, active=None) -> int:
-        active = self.active if active is None else active
-        p = 256
-        for e in active:
-            p = min(p, self.group_prio(e))
-        primask, basepri = self._rb_masks.read()
-        if primask & 1:
-            p = min(p, 0)
-        basepri &= 0xF0
-        if basepri:
-            p = min(p, basepri)
-        return p
-
-    def set_pending(self, exc: int) -> None:
-        if not self.pending[exc]:
-            self.pending[exc] = 1
-            self.request_check()
-
-    def clear_pending(self, exc: int) -> None:
-        self.pending[exc] = 0
-
-    def irq_level(self, irq: int, level: bool) -> None:
-        """A peripheral's interrupt line (level-sensitive, PM0056 4.3.9): the NVIC latches it
-        pending while it is high and the interrupt is not active; an ISR that returns with
-        the line still high finds it pending again."""
-        exc = 16 + irq
-        self.level[exc] = 1 if level else 0
-        if level and exc not in self.active:
-            self.set_pending(exc)
-
-    def relatch_irqs(self) -> None:
-        for exc in range(16, 16 + N_IRQ):
-            if self.level[exc] and exc not in self.active:
-                self.pending[exc] = 1
-
-    def _best_pending(self, need_enabled=True):
-        pend = self.pending
-        if not any(pend):
-            return None
-        best, best_p = None, 1 << 30
-        for exc in range(2, 16 + N_IRQ):
-            if pend[exc] and (exc < 16 or self.enabled[exc] or not need_enabled):
-                gp = self.group_prio(exc)
-                # sub-priority and number break ties: full priority, then number
-                key = (gp << 10) | (self.prio[exc] << 1) if exc > 3 else gp
-                if key < best_p:
-                    best, best_p = exc, key
-        return best
-
-    def _takeable(self):
-        exc = self._best_pending()
-        if exc is None:
-            return None
-        if exc >= 16:
-            # refresh level-sensitive lines: a source cleared since it was latched
-            pass
-        if self.group_prio(exc) < self.exec_prio():
-            return exc
-        return None
-
-    def _vector(self, exc: int) -> int:
-        return self.read_u32(self.vtor + 4 * exc)
-
-    def _enter(self, exc: int, return_pc: int) -> None:
-        control, psp, msp, xpsr, *regs = self._rb_entry.read()
-        on_psp = self.ipsr == 0 and (control & 2)
-        sp = psp if on_psp else msp
-        xpsr = (xpsr & ~0x1FF) | self.ipsr
-        frame_sp = sp - 32
-        if self.scs.ccr & (1 << 9) and frame_sp & 4:  # STKALIGN
-            frame_sp -= 4
-            xpsr |= 1 << 9
-        else:
-            xpsr &= ~(1 << 9)
-        try:
-            self.mem_write(frame_sp, _FRAME.pack(*regs, return_pc & ~1, xpsr))
-        except UcError:
-            self._lockup("stacking fault")
-            return
-        if on_psp:
-            self.rw(A.UC_ARM_REG_PSP, frame_sp)
-            self.rw(A.UC_ARM_REG_CONTROL, control & ~2)  # handler mode runs on MSP
-            exc_return = 0xFFFFFFFD
-        else:
-            self.rw(A.UC_ARM_REG_MSP, frame_sp)
-            exc_return = 0xFFFFFFF1 if self.ipsr else 0xFFFFFFF9
-        self._dispatch(exc, exc_return)
-
-    def _dispatch(self, exc: int, exc_return: int) -> None:
-        self.pending[exc] = 0
-        self.active.append(exc)
-        self.ipsr = exc
-        if self.trace_exceptions:
-            self.exception_log.append((self.t, exc))
-        # LR = EXC_RETURN; xPSR: the T bit, no flags, no IT state; PC = the vector
-        self._rb_dispatch.write((exc_return, 0x0100_0000 | exc, self._vector(exc) & ~1))
-        self._st.prev_kind = 0  # the PC was set from here: no branch of the code to refill
-        # entry costs 12 cycles on the M3 (PM0056 2.3.7: latency)
-        self._add_cycles(12)
-
-    def _exception_return(self, exc_return: int) -> None:
-        if not self.active:
-            self._lockup("exception return in thread mode")
-            return
-        done = self.active.pop()
-        if (done >= 16 or done == EXC_NMI) and self.level[done]:
-            self.pending[done] = 1  # a line still high (or CSSF still set: the NMI) pends again
-        to_thread = exc_return & 0xF in (0x9, 0xD)
-        # tail-chaining: a pending exception that may preempt what we return to runs now
-        exc = self._best_pending()
-        if exc is not None and self.group_prio(exc) < self.exec_prio():
-            self.ipsr = 0
-            self._dispatch(exc, exc_return)
-            self._add_cycles(-6)  # tail-chain: 6 cycles, not 12+12
-            return
-        use_psp = exc_return & 0xF == 0xD
-        psp, msp, control = self._rb_sps.read()
-        sp = psp if use_psp else msp
-        try:
-            vals = _FRAME.unpack(self.mem_read(sp, 32))
-        except UcError:
-            self._lockup("unstacking fault")
-            return
-        xpsr = vals[7]
-        sp += 32 + (4 if xpsr & (1 << 9) else 0)
-        self._rb_return[A.UC_ARM_REG_PSP if use_psp else A.UC_ARM_REG_MSP].write(
-            (*vals[:6], sp))
-        if use_psp:
-            self.rw(A.UC_ARM_REG_CONTROL, control | 2)
-        self.ipsr = self.active[-1] if self.active else 0
-        if to_thread and self.active:
-            self.active.clear()  # malformed nesting: trust EXC_RETURN
-            self.ipsr = 0
-        self._rb_xpsr_pc.write(((xpsr & ~0x3FF) | 0x0100_0000 | self.ipsr, vals[6] & ~1))
-        self._st.prev_kind = 0
-        self._add_cycles(10)
-
-    def _fault(self, pc: int) -> None:
-        if self.ipsr == EXC_HARDFAULT or (self.active and EXC_HARDFAULT in self.active):
-            self._lockup("fault in HardFault")
-            return
-        self.scs.hfsr |= 1 << 30  # FORCED: escalated from a configurable fault
-        self._enter(EXC_HARDFAULT, pc)
-
-    def _lockup(self, why: str) -> None:
-        """The core locks up (ARMv7-M B1.5.15): it stops executing until a reset; the IWDG
-        still runs and resets it."""
-        self.locked_up = why
-        self.rw(A.UC_ARM_REG_PC, 0xFFFFFFFE & ~1)
-        self._st.prev_kind = 0
 
     # ------------------------------------------------------------------ reset
     def reset(self, cause: str = "power_on") -> None:

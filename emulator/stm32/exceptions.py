@@ -1,0 +1,222 @@
+"""The Cortex-M3 exception model of machine.py (PM0056 2.3, ARMv7-M B1.5): priorities (NVIC_IPR/SHPR
+with 4 implemented bits, AIRCR.PRIGROUP, PRIMASK, BASEPRI), pending and level-sensitive lines,
+entry with the stacked frame, return through EXC_RETURN, tail-chaining, escalation to HardFault
+and lock-up. A mixin of :class:`kobot.emulator.stm32.machine.Machine` (it uses the machine's
+core registers, memory and clock)."""
+
+from __future__ import annotations
+
+import ctypes
+import struct
+
+from unicorn import UcError
+from unicorn import arm_const as A
+from unicorn.unicorn_py3 import unicorn as U
+
+from kobot.emulator.stm32.cortex import EXC_HARDFAULT, EXC_NMI, EXC_RESET, N_IRQ
+
+_FRAME = struct.Struct("<8I")
+_REG_FRAME = (A.UC_ARM_REG_R0, A.UC_ARM_REG_R1, A.UC_ARM_REG_R2, A.UC_ARM_REG_R3,
+              A.UC_ARM_REG_R12, A.UC_ARM_REG_LR)
+
+
+class _RegBatch:
+    """Several core registers read or written in one call of the C API."""
+
+    def __init__(self, uch, regs) -> None:
+        n = len(regs)
+        self.uch, self.n = uch, n
+        self.ids = (ctypes.c_int32 * n)(*regs)
+        self.vals = (ctypes.c_uint64 * n)()
+        base = ctypes.addressof(self.vals)
+        self.ptrs = (ctypes.c_void_p * n)(*[base + 8 * i for i in range(n)])
+
+    def read(self) -> list[int]:
+        U.uclib.uc_reg_read_batch(self.uch, self.ids, self.ptrs, self.n)
+        return [v & 0xFFFFFFFF for v in self.vals]  # the upper halves are never written
+
+    def write(self, values) -> None:
+        vals = self.vals
+        for i, v in enumerate(values):
+            vals[i] = v & 0xFFFFFFFF
+        U.uclib.uc_reg_write_batch(self.uch, self.ids, self.ptrs, self.n)
+
+
+
+class ExceptionModel:
+    """NVIC state and exception entry/return (the machine's ``pending``, ``enabled``, ``level``,
+    ``prio``, ``active``, ``ipsr`` and the register batches of :meth:`_batches`)."""
+
+    def _batches(self) -> None:
+        uch = self.uc._uch
+        self._rb_entry = _RegBatch(uch, (A.UC_ARM_REG_CONTROL, A.UC_ARM_REG_PSP, A.UC_ARM_REG_MSP,
+                                         A.UC_ARM_REG_XPSR, *_REG_FRAME))
+        self._rb_masks = _RegBatch(uch, (A.UC_ARM_REG_PRIMASK, A.UC_ARM_REG_BASEPRI))
+        self._rb_dispatch = _RegBatch(uch, (A.UC_ARM_REG_LR, A.UC_ARM_REG_XPSR, A.UC_ARM_REG_PC))
+        self._rb_sps = _RegBatch(uch, (A.UC_ARM_REG_PSP, A.UC_ARM_REG_MSP, A.UC_ARM_REG_CONTROL))
+        self._rb_return = {sp: _RegBatch(uch, (*_REG_FRAME, sp))
+                           for sp in (A.UC_ARM_REG_MSP, A.UC_ARM_REG_PSP)}
+        self._rb_xpsr_pc = _RegBatch(uch, (A.UC_ARM_REG_XPSR, A.UC_ARM_REG_PC))
+
+
+    def group_prio(self, exc: int) -> int:
+        if exc == EXC_RESET:
+            return -3
+        if exc == EXC_NMI:
+            return -2
+        if exc == EXC_HARDFAULT:
+            return -1
+        mask = 0xFF & ~((1 << (self.prigroup + 1)) - 1) if self.prigroup < 7 else 0
+        return (self.prio[exc] & 0xF0) & mask
+
+    def exec_prio(self, active=None) -> int:
+        active = self.active if active is None else active
+        p = 256
+        for e in active:
+            p = min(p, self.group_prio(e))
+        primask, basepri = self._rb_masks.read()
+        if primask & 1:
+            p = min(p, 0)
+        basepri &= 0xF0
+        if basepri:
+            p = min(p, basepri)
+        return p
+
+    def set_pending(self, exc: int) -> None:
+        if not self.pending[exc]:
+            self.pending[exc] = 1
+            self.request_check()
+
+    def clear_pending(self, exc: int) -> None:
+        self.pending[exc] = 0
+
+    def irq_level(self, irq: int, level: bool) -> None:
+        """A peripheral's interrupt line (level-sensitive, PM0056 4.3.9): the NVIC latches it
+        pending while it is high and the interrupt is not active; an ISR that returns with
+        the line still high finds it pending again."""
+        exc = 16 + irq
+        self.level[exc] = 1 if level else 0
+        if level and exc not in self.active:
+            self.set_pending(exc)
+
+    def relatch_irqs(self) -> None:
+        for exc in range(16, 16 + N_IRQ):
+            if self.level[exc] and exc not in self.active:
+                self.pending[exc] = 1
+
+    def _best_pending(self, need_enabled=True):
+        pend = self.pending
+        if not any(pend):
+            return None
+        best, best_p = None, 1 << 30
+        for exc in range(2, 16 + N_IRQ):
+            if pend[exc] and (exc < 16 or self.enabled[exc] or not need_enabled):
+                gp = self.group_prio(exc)
+                # sub-priority and number break ties: full priority, then number
+                key = (gp << 10) | (self.prio[exc] << 1) if exc > 3 else gp
+                if key < best_p:
+                    best, best_p = exc, key
+        return best
+
+    def _takeable(self):
+        exc = self._best_pending()
+        if exc is None:
+            return None
+        if exc >= 16:
+            # refresh level-sensitive lines: a source cleared since it was latched
+            pass
+        if self.group_prio(exc) < self.exec_prio():
+            return exc
+        return None
+
+    def _vector(self, exc: int) -> int:
+        return self.read_u32(self.vtor + 4 * exc)
+
+    def _enter(self, exc: int, return_pc: int) -> None:
+        control, psp, msp, xpsr, *regs = self._rb_entry.read()
+        on_psp = self.ipsr == 0 and (control & 2)
+        sp = psp if on_psp else msp
+        xpsr = (xpsr & ~0x1FF) | self.ipsr
+        frame_sp = sp - 32
+        if self.scs.ccr & (1 << 9) and frame_sp & 4:  # STKALIGN
+            frame_sp -= 4
+            xpsr |= 1 << 9
+        else:
+            xpsr &= ~(1 << 9)
+        try:
+            self.mem_write(frame_sp, _FRAME.pack(*regs, return_pc & ~1, xpsr))
+        except UcError:
+            self._lockup("stacking fault")
+            return
+        if on_psp:
+            self.rw(A.UC_ARM_REG_PSP, frame_sp)
+            self.rw(A.UC_ARM_REG_CONTROL, control & ~2)  # handler mode runs on MSP
+            exc_return = 0xFFFFFFFD
+        else:
+            self.rw(A.UC_ARM_REG_MSP, frame_sp)
+            exc_return = 0xFFFFFFF1 if self.ipsr else 0xFFFFFFF9
+        self._dispatch(exc, exc_return)
+
+    def _dispatch(self, exc: int, exc_return: int) -> None:
+        self.pending[exc] = 0
+        self.active.append(exc)
+        self.ipsr = exc
+        if self.trace_exceptions:
+            self.exception_log.append((self.t, exc))
+        # LR = EXC_RETURN; xPSR: the T bit, no flags, no IT state; PC = the vector
+        self._rb_dispatch.write((exc_return, 0x0100_0000 | exc, self._vector(exc) & ~1))
+        self._st.prev_kind = 0  # the PC was set from here: no branch of the code to refill
+        # entry costs 12 cycles on the M3 (PM0056 2.3.7: latency)
+        self._add_cycles(12)
+
+    def _exception_return(self, exc_return: int) -> None:
+        if not self.active:
+            self._lockup("exception return in thread mode")
+            return
+        done = self.active.pop()
+        if (done >= 16 or done == EXC_NMI) and self.level[done]:
+            self.pending[done] = 1  # a line still high (or CSSF still set: the NMI) pends again
+        to_thread = exc_return & 0xF in (0x9, 0xD)
+        # tail-chaining: a pending exception that may preempt what we return to runs now
+        exc = self._best_pending()
+        if exc is not None and self.group_prio(exc) < self.exec_prio():
+            self.ipsr = 0
+            self._dispatch(exc, exc_return)
+            self._add_cycles(-6)  # tail-chain: 6 cycles, not 12+12
+            return
+        use_psp = exc_return & 0xF == 0xD
+        psp, msp, control = self._rb_sps.read()
+        sp = psp if use_psp else msp
+        try:
+            vals = _FRAME.unpack(self.mem_read(sp, 32))
+        except UcError:
+            self._lockup("unstacking fault")
+            return
+        xpsr = vals[7]
+        sp += 32 + (4 if xpsr & (1 << 9) else 0)
+        self._rb_return[A.UC_ARM_REG_PSP if use_psp else A.UC_ARM_REG_MSP].write(
+            (*vals[:6], sp))
+        if use_psp:
+            self.rw(A.UC_ARM_REG_CONTROL, control | 2)
+        self.ipsr = self.active[-1] if self.active else 0
+        if to_thread and self.active:
+            self.active.clear()  # malformed nesting: trust EXC_RETURN
+            self.ipsr = 0
+        self._rb_xpsr_pc.write(((xpsr & ~0x3FF) | 0x0100_0000 | self.ipsr, vals[6] & ~1))
+        self._st.prev_kind = 0
+        self._add_cycles(10)
+
+    def _fault(self, pc: int) -> None:
+        if self.ipsr == EXC_HARDFAULT or (self.active and EXC_HARDFAULT in self.active):
+            self._lockup("fault in HardFault")
+            return
+        self.scs.hfsr |= 1 << 30  # FORCED: escalated from a configurable fault
+        self._enter(EXC_HARDFAULT, pc)
+
+    def _lockup(self, why: str) -> None:
+        """The core locks up (ARMv7-M B1.5.15): it stops executing until a reset; the IWDG
+        still runs and resets it."""
+        self.locked_up = why
+        self.rw(A.UC_ARM_REG_PC, 0xFFFFFFFE & ~1)
+        self._st.prev_kind = 0
+

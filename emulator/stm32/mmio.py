@@ -1,0 +1,233 @@
+"""Peripheral register blocks on the machine's bus (the MMIO half of machine.py): ``map`` attaches
+a model at its address, through the C trampolines of fast_block_hook.c (one thunk per block,
+published registers answered in C, the NVIC's enable/priority writes applied in C) or through
+Unicorn's Python MMIO hooks; the spin-wait bookkeeping on status reads; ``bus_read`` /
+``bus_write`` for tests. A mixin of :class:`kobot.emulator.stm32.machine.Machine`."""
+
+from __future__ import annotations
+
+import ctypes
+
+from unicorn import UcError
+from unicorn.unicorn_py3 import unicorn as U
+
+from kobot.emulator.stm32.cortex import N_IRQ
+from kobot.emulator.stm32.fasthook import PY_READ_FN, PY_WRITE_FN, RegEntry, Region, ScsState
+
+FOREVER = (1 << 64) - 1
+
+
+class MmioBus:
+    """The machine's peripheral regions and published register values."""
+
+    # ------------------------------------------------------------------ peripherals & memory
+    def map(self, base: int, size: int, periph, after_write=None) -> None:
+        """Attach ``periph`` at ``base``; ``after_write`` (offsets, fn) calls ``fn()`` after a
+        write to one of those offsets (the clock-tree check)."""
+        self._regions.append((base, size, periph))
+        if periph not in self.peripherals:
+            self.peripherals.append(periph)
+        region = len(self._region_rd)
+        rd = self._reader(base, periph)
+        wr = self._writer(base, periph, after_write)
+        self._region_rd.append(rd)
+        self._region_wr.append(wr)
+        self._region_of.setdefault(id(periph), region)
+        if self._lib is None:
+            self.uc.mmio_map(base, size, rd, None, wr, None)
+            self._region_c.append(None)
+            return
+        if getattr(periph, "c_scs", False):
+            self._map_scs(base, size, periph, region)
+            return
+        self._map_c(base, size, region, rd, wr, getattr(periph, "publishes", False))
+
+    def _reader(self, base: int, periph):
+        """The region's read callback: the model's read and the spin-wait check."""
+        polls = getattr(periph, "poll_regs", ())
+        publishes = getattr(periph, "publishes", False)
+        st, read = self._st, periph.read
+        masks = {1: 0xFF, 2: 0xFFFF, 4: 0xFFFFFFFF}
+
+        def rd(uc, off, sz, _ud):
+            if publishes:
+                self._published = False
+            v = read(off, sz) & masks[sz]
+            # a value published as a function of time (a counter, a flag that cannot change
+            # before a known time) is not a poll: the C path answers the next reads of it
+            # without a spin check, and so must this one
+            if off in polls and self.spin_compression and not (publishes and self._published):
+                key = (st.cur_block, base + off)
+                if self._polls.get(key) == v:
+                    self._spin()
+                else:
+                    self._polls[key] = v
+            return v
+        return rd
+
+    def _writer(self, base: int, periph, after_write):
+        """The region's write callback: the model's write, the after-write check and the end
+        of a spin."""
+        st, write = self._st, periph.write
+        ends_spins = getattr(periph, "ends_spins", True)
+        watched, check = after_write if after_write else ((), None)
+
+        def wr(uc, off, sz, value, _ud):
+            write(off, sz, value)
+            if check is not None and off & ~3 in watched:
+                check()
+            if self._polls and ends_spins:
+                # a write that repeats the last one from the same code (a watchdog feed in a
+                # delay loop) does not end a spin
+                key = (st.cur_block, base + off)
+                if self._last_write.get(key) != value:
+                    self._polls.clear()
+                    self._last_write[key] = value
+        return wr
+
+    def _map_c(self, base: int, size: int, region: int, rd, wr, publishes: bool) -> None:
+        """The region through the C trampolines (kobot_mmio_read/write) with one C-callable
+        thunk per block, so the trampoline calls the model with no dispatch."""
+
+        def c_rd(_region, off, sz):
+            try:
+                return rd(None, off, sz, None)
+            except BaseException as exc:  # noqa: BLE001 (re-raised after emu_start)
+                self._hook_failed(exc)
+                return 0
+
+        def c_wr(_region, off, sz, value):
+            try:
+                wr(None, off, sz, value, None)
+            except BaseException as exc:  # noqa: BLE001 (re-raised after emu_start)
+                self._hook_failed(exc)
+
+        regs = (RegEntry * (size // 4))()
+        cbs = (PY_READ_FN(c_rd), PY_WRITE_FN(c_wr))
+        self._region_cbs.append(cbs)
+        r = Region(clock=ctypes.addressof(self._st), regs=ctypes.addressof(regs),
+                   n_regs=size // 4 if publishes else 0, epoch=1,
+                   region=region, read=ctypes.cast(cbs[0], ctypes.c_void_p).value,
+                   write=ctypes.cast(cbs[1], ctypes.c_void_p).value)
+        self._region_c.append((r, regs))
+        lib = self._lib
+        status = U.uclib.uc_mmio_map(self.uc._uch, base, size,
+                                     ctypes.cast(lib.kobot_mmio_read, ctypes.c_void_p).value,
+                                     ctypes.addressof(r),
+                                     ctypes.cast(lib.kobot_mmio_write, ctypes.c_void_p).value,
+                                     ctypes.addressof(r))
+        if status != 0:
+            raise UcError(status)
+
+    def _map_scs(self, base: int, size: int, periph, region: int) -> None:
+        """The SCS with the C fast path for NVIC enable/priority writes (kobot_scs_write)."""
+        self._enabled_view = (ctypes.c_uint8 * len(self.enabled)).from_buffer(self.enabled)
+        self._prio_view = (ctypes.c_uint8 * len(self.prio)).from_buffer(self.prio)
+        c = ScsState(clock=ctypes.addressof(self._st), enabled=ctypes.addressof(self._enabled_view),
+                     prio=ctypes.addressof(self._prio_view), n_irq=N_IRQ, slow=0, region=region,
+                     write=ctypes.cast(self._py_write_cb, ctypes.c_void_p).value,
+                     read=ctypes.cast(self._py_read_cb, ctypes.c_void_p).value)
+        self._scs_c = c
+        self._region_c.append(None)
+        lib = self._lib
+        status = U.uclib.uc_mmio_map(self.uc._uch, base, size,
+                                     ctypes.cast(lib.kobot_scs_read, ctypes.c_void_p).value,
+                                     ctypes.addressof(c),
+                                     ctypes.cast(lib.kobot_scs_write, ctypes.c_void_p).value,
+                                     ctypes.addressof(c))
+        if status != 0:
+            raise UcError(status)
+
+    def scs_slow_path(self, slow: bool) -> None:
+        """Send every SCS write to the Python model (an observer watches the NVIC)."""
+        c = getattr(self, "_scs_c", None)
+        if c is not None:
+            c.slow = 1 if slow else 0
+
+    def _region_at(self, addr: int) -> tuple[int, int]:
+        for i, (base, size, _p) in enumerate(self._regions):
+            if base <= addr < base + size:
+                return i, addr - base
+        raise ValueError(f"no peripheral at 0x{addr:08x}")
+
+    def bus_write(self, addr: int, value: int, size: int = 4) -> None:
+        """A store to a peripheral register, as the core's would reach it (the model's write,
+        the spin bookkeeping and the clock-tree check included): the peripheral model API."""
+        i, off = self._region_at(addr)
+        self._region_wr[i](None, off, size, value, None)
+
+    def bus_read(self, addr: int, size: int = 4) -> int:
+        """A load from a peripheral register, as the core's would reach it."""
+        i, off = self._region_at(addr)
+        return self._region_rd[i](None, off, size, None)
+
+    def _py_read(self, region: int, off: int, size: int) -> int:
+        try:
+            return self._region_rd[region](None, off, size, None)
+        except BaseException as exc:  # noqa: BLE001 (re-raised after emu_start, as the binding does)
+            self._hook_failed(exc)
+            return 0
+
+    def _py_write(self, region: int, off: int, size: int, value: int) -> None:
+        try:
+            self._region_wr[region](None, off, size, value, None)
+        except BaseException as exc:  # noqa: BLE001
+            self._hook_failed(exc)
+
+    def _hook_failed(self, exc: BaseException) -> None:
+        if self.uc._hook_exception is None:
+            self.uc._hook_exception = exc
+        self.uc.emu_stop()
+
+    # ------------------------------------------------------------------ published registers
+    def publish(self, periph, off: int, value: int, valid_until: int = FOREVER, t0: int = 0,
+                div: int = 0, mask: int = 0xFFFFFFFF) -> None:
+        """``periph``'s register at ``off`` reads ``value + (t - t0) // div`` (``div`` 0: a
+        constant) until ``valid_until`` or until :meth:`invalidate`: the C path answers it
+        without calling the model. The model must invalidate whenever its state changes other
+        than with time (a write, an edge from the plant, a reset)."""
+        self._published = True
+        c = self._region_c[self._region_of[id(periph)]] if self._region_c else None
+        if c is None:
+            return
+        r, regs = c
+        if not r.n_regs:
+            return
+        e = regs[off >> 2]
+        e.base, e.t0, e.div, e.mask = value & 0xFFFFFFFF, t0, div, mask
+        e.valid_until = valid_until
+        e.epoch = r.epoch
+
+    def invalidate(self, periph=None) -> None:
+        """Forget what ``periph`` (all peripherals when None) published."""
+        for i, c in enumerate(self._region_c):
+            if c is not None and (periph is None or self._regions[i][2] is periph):
+                c[0].epoch += 1
+
+    @property
+    def mmio_fast_reads(self) -> int:
+        """Register reads answered from a published value, without the Python model."""
+        return self._st.mmio_fast
+
+    def _spin(self) -> None:
+        """The same status register read again from the same block with the same value and no
+        register write since: the firmware is spinning on a flag. Jump to the next scheduled
+        event if it is near (``max_spin_tq, 25 us``): the loop then sees the flag (or the time) it
+        waits for after fewer iterations; time itself stays exact (see README)."""
+        if self._best_pending() is not None:
+            # an interrupt waits (masked by PRIMASK/BASEPRI or below the running handler's
+            # priority): it is taken as soon as the loop unmasks, which a jump would delay by up
+            # to max_spin_tq (the RnB image polls TIM2 inside irq_save: its I2C1 address match
+            # was held 25 us, past what the BCM2835 master tolerates)
+            return
+        # never past the end of the run: whoever asked for it (the Pi master clocking a bit)
+        # acts at that time, and a core that ran ahead would answer it late (the RnB image's
+        # address match was seen 4-25 us late, an SCL stretch the BCM2835 does not honour)
+        target = self.deadline
+        nxt = self._next_event_t()
+        if nxt is not None:
+            target = min(target, nxt)
+        if self.t < target <= self.t + self.max_spin_tq:
+            self.spins += 1
+            self.t = target
+            self._polls.clear()
