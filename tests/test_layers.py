@@ -162,7 +162,6 @@ ALLOWED = {
     ("file", "sim/engine.py"),                                  # simspeed
     ("function", "sim/engine.py", "simulate"),                  # simspeed
     ("function", "world/contacts.py", "solve_contacts"),        # simspeed
-    ("file", "controller/robot.py"),                            # stackspeed
     ("file", "controller/behaviours/params.py"),                # rooms
     ("file", "controller/comms.py"),                            # rooms
     ("file", "controller/supervision.py"),                      # rooms
