@@ -55,7 +55,9 @@ def test_every_instruction_of_both_images_gets_the_trm_cost_of_its_class(board, 
                          capture_output=True, text=True, check=True).stdout
     n, wrong = 0, []
     for line in out.splitlines():
-        m = re.match(r"\s*[0-9a-f]+:\s+([0-9a-f]{4})(?: ([0-9a-f]{4}))?\s+(\S+)\s*(.*)", line)
+        # an instruction line: address, tab, one or two halfwords, tab, mnemonic (a hex dump of
+        # data in .rodata, "8003944:\t8e7c   |.", has no second tab)
+        m = re.match(r"\s*[0-9a-f]+:\t([0-9a-f]{4})(?: ([0-9a-f]{4}))? *\t(\S+)\s*(.*)", line)
         if not m:
             continue
         hw1 = int(m.group(1), 16)
