@@ -14,8 +14,10 @@ from unicorn import arm_const as A
 from unicorn.unicorn_py3 import unicorn as U
 
 from kobot.emulator.stm32.cortex import EXC_HARDFAULT, EXC_NMI, EXC_RESET, N_IRQ
+from kobot.emulator.stm32.image import FLASH_BASE
 
 _FRAME = struct.Struct("<8I")
+_U32 = struct.Struct("<I")
 _REG_FRAME = (A.UC_ARM_REG_R0, A.UC_ARM_REG_R1, A.UC_ARM_REG_R2, A.UC_ARM_REG_R3,
               A.UC_ARM_REG_R12, A.UC_ARM_REG_LR)
 
@@ -106,16 +108,19 @@ class ExceptionModel:
 
     def _best_pending(self, need_enabled=True):
         pend = self.pending
-        if not any(pend):
+        exc = pend.find(1, 2)  # the set bits only, found in C (this runs at every exception)
+        if exc < 0:
             return None
+        enabled, prio = self.enabled, self.prio
         best, best_p = None, 1 << 30
-        for exc in range(2, 16 + N_IRQ):
-            if pend[exc] and (exc < 16 or self.enabled[exc] or not need_enabled):
+        while exc >= 0:
+            if exc < 16 or enabled[exc] or not need_enabled:
                 gp = self.group_prio(exc)
                 # sub-priority and number break ties: full priority, then number
-                key = (gp << 10) | (self.prio[exc] << 1) if exc > 3 else gp
+                key = (gp << 10) | (prio[exc] << 1) if exc > 3 else gp
                 if key < best_p:
                     best, best_p = exc, key
+            exc = pend.find(1, exc + 1)
         return best
 
     def _takeable(self):
@@ -130,7 +135,13 @@ class ExceptionModel:
         return None
 
     def _vector(self, exc: int) -> int:
-        return self.read_u32(self.vtor + 4 * exc)
+        a = self.vtor + 4 * exc
+        # the vector table in flash (the image's, at 0 or 0x08000000) is read from the image
+        # bytes, as the cycle model reads its code: the core cannot program flash here
+        off = a - FLASH_BASE if a >= FLASH_BASE else a
+        if 0 <= off <= len(self._flash) - 4 and (a < len(self._flash) or a >= FLASH_BASE):
+            return _U32.unpack_from(self._flash, off)[0]
+        return self.read_u32(a)
 
     def _enter(self, exc: int, return_pc: int) -> None:
         control, psp, msp, xpsr, *regs = self._rb_entry.read()
