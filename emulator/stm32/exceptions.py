@@ -35,12 +35,10 @@ class _RegBatch:
 
     def read(self) -> list[int]:
         U.uclib.uc_reg_read_batch(self.uch, self.ids, self.ptrs, self.n)
-        return [v & 0xFFFFFFFF for v in self.vals]  # the upper halves are never written
+        return self.vals[:]  # 32-bit registers: the upper halves are never written (stay 0)
 
     def write(self, values) -> None:
-        vals = self.vals
-        for i, v in enumerate(values):
-            vals[i] = v & 0xFFFFFFFF
+        self.vals[:] = [v & 0xFFFFFFFF for v in values]
         U.uclib.uc_reg_write_batch(self.uch, self.ids, self.ptrs, self.n)
 
 
