@@ -19,7 +19,7 @@ QEMU_TIMEOUT ?= 120
 COMMON_SRCS := $(COMMON)/stm32f1_startup.c $(COMMON)/stm32f1_system.c $(COMMON)/stm32f1_i2c_slave.c \
                $(COMMON)/stm32f1_i2c_recover.c \
                $(COMMON)/kobot_regfile.c $(COMMON)/kobot_crc.c $(GEN)/rnb_map.c
-CORE_SRCS := core/vl6180x.c core/rnb_tof.c core/rnb_ir.c core/rnb_sectors.c \
+CORE_SRCS := core/vl6180x.c core/rnb_tof.c core/rnb_ir.c core/rnb_irdata.c core/rnb_link.c core/rnb_sectors.c \
              core/rnb_app.c
 BOARD_SRCS := board/main.c board/board.c board/i2c_master.c board/ir_io.c
 FIRMWARE_SRCS := $(COMMON_SRCS) $(CORE_SRCS) $(BOARD_SRCS)
@@ -41,7 +41,7 @@ KOBOT_PYTHON := $(shell $(PYTHON) -c 'import kobot.protocol' >/dev/null 2>&1 && 
 # the portable part: the core and the register file, for the host and QEMU test builds
 PORTABLE_SRCS := $(CORE_SRCS) $(COMMON)/kobot_regfile.c $(COMMON)/kobot_crc.c $(GEN)/rnb_map.c
 VECTORS_C := $(BUILD)/gen/rnb_vectors.c
-TEST_SRCS := test/rnb_check.c test/test_vl6180x.c test/test_tof.c test/test_ir.c \
+TEST_SRCS := test/rnb_check.c test/test_vl6180x.c test/test_tof.c test/test_ir.c test/test_irdata.c \
              test/test_sectors.c test/test_app.c test/test_legacy.c test/test_vectors.c host/fake_vl6180x.c \
              host/ir_trains.c host/rnb_sim.c $(VECTORS_C)
 TEST_HEADERS := $(wildcard core/*.h test/*.h host/*.h $(COMMON)/*.h $(GEN)/*.h)
@@ -71,10 +71,10 @@ $(BUILD)/host/librnb_host.so: $(PORTABLE_SRCS) $(HOST_LIB_SRCS) $(TEST_HEADERS)
 # model of the bus and timers (test/fake_periph.c, test/test_board_*.c)
 BOARD_TEST_FLAGS := $(CFLAGS_HOST) -DKOBOT_FAKE_PERIPHERALS -DRNB_BOARD_TEST $(TEST_INCLUDES)
 BOARD_TEST_COMMON := test/fake_periph.c test/rnb_check.c
-$(BUILD)/host/test_board_ir: test/test_board_ir.c board/ir_io.c core/rnb_ir.c $(BOARD_TEST_COMMON) \
+$(BUILD)/host/test_board_ir: test/test_board_ir.c board/ir_io.c core/rnb_ir.c core/rnb_irdata.c $(BOARD_TEST_COMMON) \
                              $(TEST_HEADERS) $(wildcard board/*.h)
 	@mkdir -p $(@D)
-	$(HOST_CC) $(BOARD_TEST_FLAGS) test/test_board_ir.c board/ir_io.c core/rnb_ir.c \
+	$(HOST_CC) $(BOARD_TEST_FLAGS) test/test_board_ir.c board/ir_io.c core/rnb_ir.c core/rnb_irdata.c ../common/kobot_crc.c \
 	  $(BOARD_TEST_COMMON) -o $@
 $(BUILD)/host/test_board_i2c: test/test_board_i2c.c board/i2c_master.c board/board.c \
                               $(COMMON)/stm32f1_i2c_recover.c \

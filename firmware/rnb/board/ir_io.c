@@ -4,6 +4,7 @@
 
 #include "pins.h"
 #include "rnb_ir.h"
+#include "rnb_irdata.h"
 #include "stm32f1_regs.h"
 
 /* Timer bits used here that stm32f1_regs.h does not name. */
@@ -41,8 +42,18 @@ static volatile uint32_t edges_lost;
 static const rnb_pin_t receiver_pins[8] = RNB_RECEIVER_PINS;
 
 static uint16_t burst[RNB_IR_BURST_DURATIONS];
-static volatile uint8_t burst_len, burst_index;
+static volatile uint16_t burst_len, burst_index; /* entries; 0: nothing playing */
 static volatile uint16_t units_left;
+/* A data frame plays its line code from its bytes (rnb_ird_units), not from a duration list. */
+static uint8_t frame[RNB_IRD_MAX_FRAME];
+static volatile uint8_t frame_len; /* 0: an ID burst (or nothing) is playing */
+
+static uint16_t entry_units(uint16_t i)
+{
+    if (frame_len)
+        return rnb_ird_units(frame, frame_len, i);
+    return (uint16_t)(burst[i] / RNB_IR_T_US);
+}
 
 static void configure_capture(stm32_tim_t *tim)
 {
@@ -203,14 +214,10 @@ static void carrier(int on)
     TIM1->CCMR1 = m | (on ? TIM_CCMR_OC1M_PWM1 : TIM_CCMR_OC1M_FORCE_INACTIVE);
 }
 
-void ir_io_emit(const uint16_t *durations_us, uint8_t n)
+static void start_playing(uint16_t n_entries)
 {
-    if (burst_len || n == 0 || n > RNB_IR_BURST_DURATIONS)
-        return;
-    for (uint8_t i = 0; i < n; i++)
-        burst[i] = durations_us[i];
     burst_index = 0;
-    units_left = (uint16_t)(burst[0] / RNB_IR_T_US);
+    units_left = entry_units(0);
     /* Counter, prescaler and repetition counter restart with UG. With URS = 0 that update
      * would also set UIF (RM0008 15.4.1/15.4.5) and, UIE being on, run TIM1_UP at once: the
      * first mark one unit short (a 3T start mark, a 5T start period, the decoder's minimum).
@@ -219,9 +226,38 @@ void ir_io_emit(const uint16_t *durations_us, uint8_t n)
     TIM1->EGR = TIM_EGR_UG;
     TIM1->SR = 0;
     nvic_clear_pending(IRQ_TIM1_UP);
-    burst_len = n;
+    burst_len = n_entries;
     carrier(1);
     TIM1->CR1 = TIM_CR1_URS | TIM_CR1_CEN;
+}
+
+void ir_io_emit(const uint16_t *durations_us, uint8_t n)
+{
+    if (burst_len || n == 0 || n > RNB_IR_BURST_DURATIONS)
+        return;
+    for (uint8_t i = 0; i < n; i++)
+        burst[i] = durations_us[i];
+    frame_len = 0;
+    start_playing(n);
+}
+
+void ir_io_emit_frame(const uint8_t *bytes, uint8_t n)
+{
+    if (burst_len || n < RNB_IRD_OVERHEAD || n > RNB_IRD_MAX_FRAME)
+        return;
+    for (uint8_t i = 0; i < n; i++)
+        frame[i] = bytes[i];
+    frame_len = n;
+    start_playing((uint16_t)RNB_IRD_ENTRIES(n));
+}
+
+void ir_io_abort(void)
+{
+    uint32_t primask = irq_save();
+    carrier(0);
+    TIM1->CR1 = 0;
+    burst_len = 0;
+    irq_restore(primask);
 }
 
 int ir_io_emitting(void)
@@ -235,7 +271,7 @@ void TIM1_UP_IRQHandler(void)
     TIM1->SR = ~TIM_SR_UIF;
     if (!burst_len || --units_left)
         return;
-    uint8_t i = (uint8_t)(burst_index + 1u);
+    uint16_t i = (uint16_t)(burst_index + 1u);
     if (i >= burst_len) {
         carrier(0);
         TIM1->CR1 = 0;
@@ -243,6 +279,6 @@ void TIM1_UP_IRQHandler(void)
         return;
     }
     burst_index = i;
-    units_left = (uint16_t)(burst[i] / RNB_IR_T_US);
+    units_left = entry_units(i);
     carrier((i & 1u) == 0); /* even entries are marks */
 }

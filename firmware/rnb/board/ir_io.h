@@ -38,5 +38,9 @@ uint32_t ir_io_lost_edges(void);
  * previous one is still playing. */
 void ir_io_emit(const uint16_t *durations_us, uint8_t n);
 int ir_io_emitting(void);
+/* Plays one data frame's line code from its bytes (rnb_irdata.h); ignored while anything plays. */
+void ir_io_emit_frame(const uint8_t *bytes, uint8_t n);
+/* Stops whatever plays, carrier off at once (a data frame that collided). */
+void ir_io_abort(void);
 
 #endif /* RNB_IR_IO_H */

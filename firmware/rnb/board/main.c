@@ -99,8 +99,22 @@ int main(void)
         while (ir_io_next_edge(&e))
             rnb_app_ir_edge(&app, e.sector, e.t_us, e.mark);
         now_us = ir_io_now_us();
-        if (rnb_app_ir_poll(&app, now_us))
+        switch (rnb_app_ir_poll(&app, now_us)) {
+        case RNB_APP_IR_BURST:
             ir_io_emit(app.burst_us, app.burst_len);
+            break;
+        case RNB_APP_IR_DATA: {
+            uint8_t n;
+            const uint8_t *f = rnb_app_data_frame(&app, &n);
+            ir_io_emit_frame(f, n);
+            break;
+        }
+        case RNB_APP_IR_ABORT:
+            ir_io_abort();
+            break;
+        default:
+            break;
+        }
 
         if (rnb_tof_step(&tof)) {
             now_us = ir_io_now_us();

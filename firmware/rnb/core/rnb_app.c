@@ -37,10 +37,26 @@ static void read_config(const rnb_app_t *app, rnb_config_t *c)
     kobot_regfile_device_read(&app->rf, RNB_BLOCK_CONFIG_OFFSET, c, sizeof *c);
 }
 
+static void on_apply(void *ctx, const kobot_block_desc_t *block, const uint8_t *data)
+{
+    rnb_app_t *app = ctx;
+    if (block->offset == RNB_BLOCK_IR_OUTBOX_OFFSET)
+        rnb_link_outbox(&app->link, data, app->own_id);
+    else if (block->offset == RNB_BLOCK_COMMAND_OFFSET)
+        rnb_link_consume(&app->link, data[RNB_REG_IR_RX_CONSUME - RNB_BLOCK_COMMAND_OFFSET]);
+}
+
+void rnb_app_seed(rnb_app_t *app, uint32_t seed)
+{
+    app->link.tx.rng = seed ? seed : 1u;
+}
+
 void rnb_app_init(rnb_app_t *app, rnb_tof_t *tof, uint8_t reset_cause, uint32_t now_us)
 {
     memset(app, 0, sizeof *app);
     kobot_regfile_init(&app->rf, &RNB_MAP, app->storage, RNB_STATUS_STICKY_MASK);
+    app->rf.on_apply = on_apply;
+    app->rf.ctx = app;
     app->tof = tof;
     app->last_us = now_us;
     const uint8_t fw[4] = {RNB_FW_MAJOR, RNB_FW_MINOR, RNB_FW_PATCH, RNB_HW_REV};
@@ -57,6 +73,7 @@ void rnb_app_init(rnb_app_t *app, rnb_tof_t *tof, uint8_t reset_cause, uint32_t 
         rnb_ir_rx_init(&app->rx[k]);
     app->own_id = app->applied.robot_id;
     rnb_ir_tx_init(&app->tx, app->own_id, now_us);
+    rnb_link_init(&app->link, 0x2545F491u ^ now_us, now_us);
     app->emitter_enable = 1;
     if (tof)
         rnb_tof_set_rate_hz(tof, app->applied.sample_rate);
@@ -67,8 +84,38 @@ void rnb_app_init(rnb_app_t *app, rnb_tof_t *tof, uint8_t reset_cause, uint32_t 
 
 void rnb_app_ir_edge(rnb_app_t *app, uint8_t sector, uint32_t t_us, uint8_t mark)
 {
-    if (sector < RNB_N_SECTORS)
-        rnb_ir_rx_edge(&app->rx[sector], t_us, mark);
+    if (sector >= RNB_N_SECTORS)
+        return;
+    rnb_ir_rx_edge(&app->rx[sector], t_us, mark);
+    rnb_link_edge(&app->link, sector, t_us, mark);
+}
+
+static void blank_id_decoders(rnb_app_t *app, uint32_t until_us)
+{
+    for (uint8_t k = 0; k < RNB_N_SECTORS; k++)
+        rnb_ir_rx_blank(&app->rx[k], until_us);
+}
+
+/* The data link's step: its frames' results, then its sender. */
+static int data_link_poll(rnb_app_t *app, uint32_t now_us, int id_busy)
+{
+    rnb_link_t *l = &app->link;
+    for (uint8_t k = 0; k < RNB_N_SECTORS; k++) {
+        int sender = rnb_link_poll_rx(l, k, now_us, app->own_id);
+        if (sender >= 0)
+            rnb_sectors_heard(&app->sectors, k, (uint8_t)sender, app->own_id, app_ms(app, now_us));
+    }
+    int id_on_air = (int32_t)(now_us - app->burst_until_us) < 0;
+    switch (rnb_link_poll_tx(l, now_us, id_busy, id_on_air, app->emitter_enable)) {
+    case RNB_LINK_START:
+        blank_id_decoders(app, l->tx.on_air_until_us + RNB_IR_BLANK_GUARD_US);
+        return RNB_APP_IR_DATA;
+    case RNB_LINK_ABORT:
+        blank_id_decoders(app, now_us + RNB_IR_BLANK_GUARD_US);
+        return RNB_APP_IR_ABORT;
+    default:
+        return RNB_APP_IR_NONE;
+    }
 }
 
 int rnb_app_ir_poll(rnb_app_t *app, uint32_t now_us)
@@ -80,16 +127,30 @@ int rnb_app_ir_poll(rnb_app_t *app, uint32_t now_us)
             rnb_sectors_heard(&app->sectors, k, (uint8_t)id, app->own_id, app_ms(app, now_us));
         busy |= rnb_ir_rx_busy(&app->rx[k]);
     }
+    int data = data_link_poll(app, now_us, busy);
+    if (data != RNB_APP_IR_NONE)
+        return data;
     app->tx.enabled = app->emitter_enable;
+    /* Own data frame on air: the ID schedule sees a busy channel and skips its slot. */
+    busy |= rnb_link_rx_busy(&app->link) || rnb_link_on_air(&app->link);
     if (!rnb_ir_tx_poll(&app->tx, now_us, busy))
-        return 0;
+        return RNB_APP_IR_NONE;
+    rnb_link_id_sent(&app->link);
     app->burst_len = rnb_ir_encode(app->own_id, app->burst_us);
     uint32_t length = 0;
     for (uint8_t i = 0; i < app->burst_len; i++)
         length += app->burst_us[i];
+    app->burst_until_us = now_us + length;
+    blank_id_decoders(app, now_us + length + RNB_IR_BLANK_GUARD_US);
     for (uint8_t k = 0; k < RNB_N_SECTORS; k++)
-        rnb_ir_rx_blank(&app->rx[k], now_us + length + RNB_IR_BLANK_GUARD_US);
-    return 1;
+        rnb_ird_rx_blank(&app->link.rx[k], now_us + length + RNB_IR_BLANK_GUARD_US);
+    return RNB_APP_IR_BURST;
+}
+
+const uint8_t *rnb_app_data_frame(const rnb_app_t *app, uint8_t *len)
+{
+    *len = app->link.tx.queue[0].len;
+    return app->link.tx.queue[0].bytes;
 }
 
 int16_t rnb_bearing_mrad(uint16_t bearing_cdeg)
@@ -177,6 +238,8 @@ static void apply_config(rnb_app_t *app)
         rnb_tof_set_rate_hz(app->tof, c.sample_rate);
     app->own_id = c.robot_id;
     app->tx.id = c.robot_id;
+    /* Robots of one seed (or boards booted alike) draw different back-offs. */
+    rnb_app_seed(app, app->link.tx.rng ^ ((uint32_t)c.robot_id * 0x9E3779B1u));
     /* A robot heard with what is now our own ID would read as ourselves: forget it. */
     for (uint8_t k = 0; k < RNB_N_SECTORS; k++)
         if (app->sectors.heard_id[k] == c.robot_id)
@@ -184,10 +247,32 @@ static void apply_config(rnb_app_t *app)
     app->applied = c;
 }
 
+/* The link's inbox, counters and flags into the working image. */
+static void publish_link(rnb_app_t *app)
+{
+    kobot_regfile_t *rf = &app->rf;
+    rnb_link_t *l = &app->link;
+    uint8_t inbox[RNB_BLOCK_IR_INBOX_SIZE - 2u];
+    rnb_link_inbox_bytes(l, inbox);
+    kobot_regfile_device_write(rf, RNB_BLOCK_IR_INBOX_OFFSET, inbox, sizeof inbox);
+    const uint16_t counters[3] = {l->err_crc, l->err_collision, l->err_dropped};
+    kobot_regfile_device_write(rf, RNB_REG_ERR_IR_CRC, counters, sizeof counters);
+    kobot_regfile_set_status(rf, RNB_STATUS_IR_RECEIVED, l->n_inbox != 0u);
+    kobot_regfile_set_status(rf, RNB_STATUS_IR_TX_BUSY, l->tx.n_queued != 0u);
+    if (l->raised_sent)
+        kobot_regfile_set_status(rf, RNB_STATUS_IR_SENT, true);
+    if (l->raised_crc)
+        kobot_regfile_set_status(rf, RNB_STATUS_IR_CRC_FAILED, true);
+    if (l->raised_collided)
+        kobot_regfile_set_status(rf, RNB_STATUS_IR_COLLIDED, true);
+    l->raised_sent = l->raised_crc = l->raised_collided = 0;
+}
+
 void rnb_app_tick(rnb_app_t *app, uint32_t ms)
 {
     kobot_regfile_t *rf = &app->rf;
     apply_config(app);
+    publish_link(app);
     uint8_t enable = 1;
     kobot_regfile_device_read(rf, RNB_REG_EMITTER_ENABLE, &enable, 1);
     app->emitter_enable = enable ? 1u : 0u;

@@ -7,7 +7,10 @@
  * Main-loop contract (the board masks the I2C slave interrupts around rnb_app_scan_done and
  * rnb_app_tick, which touch the register images):
  *   - every receiver edge, in time order:  rnb_app_ir_edge()
- *   - at least every millisecond:           rnb_app_ir_poll() -> 1: start the burst in app->burst
+ *   - at least every millisecond:           rnb_app_ir_poll() -> RNB_APP_IR_BURST: start the burst
+ *                                           in app->burst; RNB_APP_IR_DATA: start the data frame
+ *                                           rnb_app_data_frame() (rnb_ird_units); RNB_APP_IR_ABORT:
+ *                                           stop the data frame on air
  *   - after each full ring refresh:          rnb_app_scan_done(), then rnb_app_tick(ms since last)
  * One tick per scan: the telemetry seq counts scans, and the heartbeat is checked at scan rate.
  */
@@ -18,6 +21,7 @@
 
 #include "kobot_regfile.h"
 #include "rnb_ir.h"
+#include "rnb_link.h"
 #include "rnb_map.h"
 #include "rnb_sectors.h"
 #include "rnb_tof.h"
@@ -33,6 +37,8 @@ typedef struct {
     rnb_sectors_t sectors;
     rnb_ir_rx_t rx[RNB_N_SECTORS];
     rnb_ir_tx_t tx;
+    rnb_link_t link;            /* the IR data link (rnb_link.h) */
+    uint32_t burst_until_us;    /* own ID burst on air until then */
     rnb_tof_t *tof;             /* NULL when the core runs without a sensor ring (vectors) */
     rnb_config_t applied;       /* configuration block as last applied */
     uint8_t emitter_enable;
@@ -51,8 +57,18 @@ void rnb_app_init(rnb_app_t *app, rnb_tof_t *tof, uint8_t reset_cause, uint32_t 
 
 void rnb_app_ir_edge(rnb_app_t *app, uint8_t sector, uint32_t t_us, uint8_t mark);
 
-/* Runs the decoders' time-outs and the emission schedule; 1 when a burst must start now. */
+enum { RNB_APP_IR_NONE = 0, RNB_APP_IR_BURST = 1, RNB_APP_IR_DATA = 2, RNB_APP_IR_ABORT = 3 };
+
+/* Runs the decoders' time-outs and the emission schedules (ID bursts and data frames); returns
+ * what the emitter must do now (RNB_APP_IR_*). */
 int rnb_app_ir_poll(rnb_app_t *app, uint32_t now_us);
+
+/* The data frame RNB_APP_IR_DATA starts: its bytes and length (play with rnb_ird_units). */
+const uint8_t *rnb_app_data_frame(const rnb_app_t *app, uint8_t *len);
+
+/* Seeds the data link's back-off generator: the host ports pass the run's seed, the board
+ * keeps its boot time; a new robot ID is mixed in when it is configured. */
+void rnb_app_seed(rnb_app_t *app, uint32_t seed);
 
 /* Classifies the ring's latest samples and writes telemetry and legacy window (working image). */
 void rnb_app_scan_done(rnb_app_t *app, uint32_t now_us);

@@ -13,10 +13,27 @@
 #include "ir_trains.h"
 #include "rnb_app.h"
 
+/* A data frame reaching a receiver: its marks go into the receiver's train a little ahead of
+ * time (rnb_sim_feed_receivers), so a 0.4 s frame needs no 233-mark buffer. */
+#define RNB_SIM_SOURCES 3u
+#define RNB_SIM_OWN 0xFFu /* owner of the board's own frame leaking into its receivers */
+typedef struct {
+    uint8_t active;
+    uint8_t owner;        /* the sending robot (swarm index), RNB_SIM_OWN for the board itself */
+    uint8_t len;
+    uint8_t stopped;      /* the sender aborted: no mark starts at or after stop_us */
+    uint16_t entry;       /* next line-code entry to turn into a mark */
+    uint32_t entry_us;    /* its start, on this board's clock */
+    uint32_t t0_us;
+    uint32_t stop_us;
+    uint8_t bytes[RNB_IRD_MAX_FRAME];
+} rnb_sim_source_t;
+
 typedef struct {
     ir_marks_t marks;
     uint8_t next;
     uint8_t in_mark;
+    rnb_sim_source_t src[RNB_SIM_SOURCES];
 } rnb_sim_receiver_t;
 
 typedef struct {
@@ -27,6 +44,14 @@ typedef struct {
     uint32_t rng;
     uint32_t last_tick_us;
     uint32_t bursts_emitted;
+    /* the board's data frames: started and aborted (the swarm passes them on) */
+    uint32_t frames_started, frames_aborted;
+    rnb_ird_frame_t frame_on_air;
+    uint32_t frame_started_us, frame_aborted_us;
+    /* link faults: per mark of a data frame, probability (parts per million) that the receiver
+     * sees it one unit T early or late (two symbols change: a CRC error) */
+    uint32_t symbol_error_ppm;
+    uint32_t symbol_errors;
 } rnb_sim_t;
 
 /* Boots the board: sensors whose bit is set in dead_mask never answer. */
@@ -35,6 +60,13 @@ void rnb_sim_set_target(rnb_sim_t *s, uint8_t sector, uint8_t present, uint8_t r
 void rnb_sim_set_dead(rnb_sim_t *s, uint8_t sector, uint8_t dead);
 /* Another robot's burst reaches receiver `sector`, starting delay_us from now. */
 void rnb_sim_hear(rnb_sim_t *s, uint8_t sector, uint8_t id, uint32_t delay_us);
+/* Another robot's data frame reaches receiver `sector`, starting delay_us from now; owner names
+ * the sender for rnb_sim_stop_frame. A receiver holds RNB_SIM_SOURCES frames at once (more
+ * are not heard). */
+void rnb_sim_hear_frame(rnb_sim_t *s, uint8_t sector, uint8_t owner, const uint8_t *bytes,
+                        uint8_t n, uint32_t delay_us);
+/* The owner's frame stops after_us after its start (the sender aborted it). */
+void rnb_sim_stop_frame(rnb_sim_t *s, uint8_t owner, uint32_t after_us);
 /* Hand the receivers every IR edge due by `now` (the main loop does it before each pass). */
 void rnb_sim_feed_receivers(rnb_sim_t *s, uint32_t now);
 /* One pass of the firmware's main loop at the bus's current time (receivers fed, own burst

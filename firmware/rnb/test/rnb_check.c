@@ -51,6 +51,7 @@ int rnb_run_all(void)
     test_vl6180x_suite();
     test_tof_suite();
     test_ir_suite();
+    test_irdata_suite();
     test_sectors_suite();
     test_app_suite();
     test_legacy_suite();

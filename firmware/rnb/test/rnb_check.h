@@ -38,6 +38,7 @@ void rnb_check_failed_eq(const char *file, int line, const char *what, int32_t g
 void test_vl6180x_suite(void);
 void test_tof_suite(void);
 void test_ir_suite(void);
+void test_irdata_suite(void);
 void test_sectors_suite(void);
 void test_app_suite(void);
 void test_legacy_suite(void);
