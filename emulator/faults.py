@@ -7,7 +7,8 @@ long as the bus timeout, ``bus_timeout_s``, is an ``ETIMEDOUT`` as the Linux I2C
 it). Board faults (events per second per robot): a board reset or brown-out (the firmware core's
 init runs again: registers back to their reset values, reset cause set), a stuck encoder, a
 stalled (blocked) track, a burst of floor-sensor noise, a board that stops answering for a while,
-an RnB ranging sensor that stops answering, and (flashed images only, ``--boards elf``) a board
+an RnB ranging sensor that stops answering, symbol errors on the RnB's IR data link
+(``ir_symbol_error_rate``, per mark of a data frame, the one fault that is on by default), and (flashed images only, ``--boards elf``) a board
 whose I2C slave a glitch leaves in the ES096 2.13.7 BUSY lock-up. With ``--boards elf`` each
 board fault acts on the emulated STM32F103: a reset sets RCC_CSR's flags for its cause, a
 brown-out first trips the PVD, a stuck encoder holds the timer's count, a stalled track stops its
@@ -66,6 +67,14 @@ class FaultConfig:
     link_drop_per_s: float = 0.0
     disk_full_per_s: float = 0.0
     i2c_lockup_per_s: float = 0.0  # flashed images only (--boards elf)
+    # the RnB's IR data link (firmware cores, --boards core): per mark of a data frame, the
+    # probability that a receiver sees it one unit T (300 us) early or late, a symbol error the
+    # frame's CRC-16 catches. Not measured: the TSOP38240 datasheet gives no error rate, and at
+    # the RnB's 0.2 m reach the signal is far above the receiver's threshold, so misses come from
+    # ambient light disturbing the AGC. 1e-4 is an assumption of that order: a 58-byte frame
+    # (233 marks) is lost with probability 2.3 %, so the default run exercises the CRC path.
+    # Collisions are not a rate: they follow from robots sending at once.
+    ir_symbol_error_rate: float = 1e-4
     # how long a transient fault lasts
     fault_duration_s: float = 1.0
     # how long a delayed transaction stretches the clock, and the bus's own timeout
@@ -156,6 +165,11 @@ class FaultInjector:
         self.disks = [DiskFaults() for _ in swarm.robots]
         self._until: list[tuple[float, str, object, object]] = []
         self._active = config.any_board_faults
+        boards = getattr(swarm, "boards", None)
+        if boards is not None:  # the firmware cores' host port draws the IR link's errors
+            ppm = round(config.ir_symbol_error_rate * 1e6)
+            for i in range(len(swarm.robots)):
+                boards.lib.kb_rnb_ir_symbol_error_ppm(boards.handle, i, ppm)
 
     def _happens(self, rate_per_s: float, dt_s: float) -> bool:
         return rate_per_s > 0 and self.rng.random() < rate_per_s * dt_s

@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-ABI_VERSION = 3  # 2: the motor model's own entry points (kb_motor_*); 3: kb_transfer
+ABI_VERSION = 4  # 2: the motor model's own entry points (kb_motor_*); 3: kb_transfer; 4: kb_rnb_ir_*
 LLC, RNB = 0, 1
 PACKAGE_DIR = Path(__file__).resolve().parent
 ROOT = PACKAGE_DIR.parent
@@ -217,6 +217,9 @@ def _bind(lib: ctypes.CDLL) -> None:
         "kb_rnb_emitting": (I32, [P, U32]),
         "kb_rnb_own_id": (I32, [P, U32]),
         "kb_rnb_bursts": (U32, [P, U32]),
+        "kb_rnb_ir_symbol_error_ppm": (None, [P, U32, U32]),
+        "kb_rnb_ir_symbol_errors": (U32, [P, U32]), "kb_rnb_ir_frames": (U32, [P, U32]),
+        "kb_rnb_ir_aborts": (U32, [P, U32]),
         "kb_llc_floor_response_adc": (None, [ctypes.POINTER(ctypes.c_float)] * 2),
         "kb_motor_new": (P, []),
         "kb_motor_free": (None, [P]),

@@ -20,7 +20,7 @@
 #include "rnb_emu.h"
 #include "rnb_map.h"
 
-#define KB_ABI_VERSION 3u /* 2: kb_motor_*; 3: kb_transfer */
+#define KB_ABI_VERSION 4u /* 2: kb_motor_*; 3: kb_transfer; 4: the IR data link (kb_rnb_ir_*) */
 #define KB_LLC 0u
 #define KB_RNB 1u
 #define KB_TICK_MS 20u
@@ -34,6 +34,7 @@ typedef struct {
     rnb_emu_t *rnb;
     uint32_t *seed;
     uint32_t resets;
+    uint32_t *frames_seen, *aborts_seen; /* each robot's data frames already passed on */
 } kb_swarm_t;
 
 uint32_t kb_abi_version(void) { return KB_ABI_VERSION; }
@@ -48,10 +49,15 @@ kb_swarm_t *kb_new(uint32_t n, const uint32_t *seeds, float adc_noise_counts)
     sw->llc = calloc(n ? n : 1u, sizeof *sw->llc);
     sw->rnb = calloc(n ? n : 1u, sizeof *sw->rnb);
     sw->seed = calloc(n ? n : 1u, sizeof *sw->seed);
-    if (sw->llc == NULL || sw->rnb == NULL || sw->seed == NULL) {
+    sw->frames_seen = calloc(n ? n : 1u, sizeof *sw->frames_seen);
+    sw->aborts_seen = calloc(n ? n : 1u, sizeof *sw->aborts_seen);
+    if (sw->llc == NULL || sw->rnb == NULL || sw->seed == NULL || sw->frames_seen == NULL ||
+        sw->aborts_seen == NULL) {
         free(sw->llc);
         free(sw->rnb);
         free(sw->seed);
+        free(sw->frames_seen);
+        free(sw->aborts_seen);
         free(sw);
         return NULL;
     }
@@ -70,6 +76,8 @@ void kb_free(kb_swarm_t *sw)
     free(sw->llc);
     free(sw->rnb);
     free(sw->seed);
+    free(sw->frames_seen);
+    free(sw->aborts_seen);
     free(sw);
 }
 
@@ -152,37 +160,66 @@ void kb_reset(kb_swarm_t *sw, uint32_t i, uint32_t b, uint8_t cause)
     sw->resets++;
     if (b == KB_LLC)
         llc_host_reset(&sw->llc[i], cause);
-    else
+    else {
         rnb_emu_reset(&sw->rnb[i], cause, sw->seed[i] * 2654435761u + sw->resets);
+        sw->frames_seen[i] = sw->aborts_seen[i] = 0;
+    }
 }
 
 /* ---- one tick of every board */
+
+/* Robot i's IR emission reaches every robot j that sees i, in the sector it sees i in: the
+ * world's sectors hold the nearest object within the RnB's reach, so range, bearing and line
+ * of sight (a nearer robot or a wall in the sector hides the farther robot) come with them. */
+static void pass_on(kb_swarm_t *sw, uint32_t i, uint32_t bursts, const int32_t *rnb_class,
+                    const int32_t *rnb_other)
+{
+    rnb_sim_t *from = &sw->rnb[i].sim;
+    int started = from->frames_started != sw->frames_seen[i] && from->frame_on_air.len != 0u;
+    int aborted = from->frames_aborted != sw->aborts_seen[i];
+    sw->frames_seen[i] = from->frames_started;
+    sw->aborts_seen[i] = from->frames_aborted;
+    if (!bursts && !started && !aborted)
+        return;
+    uint8_t id = rnb_emu_own_id(&sw->rnb[i]);
+    for (uint32_t j = 0; j < sw->n; j++) {
+        if (j == i)
+            continue;
+        rnb_sim_t *to = &sw->rnb[j].sim;
+        if (aborted)
+            rnb_sim_stop_frame(to, (uint8_t)i, from->frame_aborted_us - from->frame_started_us);
+        for (uint8_t k = 0; k < RNB_N_SECTORS; k++) {
+            uint32_t at = j * RNB_N_SECTORS + k;
+            if (rnb_class[at] != RNB_SECTOR_CLASS_ROBOT || rnb_other[at] != (int32_t)i)
+                continue;
+            if (bursts)
+                rnb_sim_hear(to, k, id, 0);
+            if (started)
+                rnb_sim_hear_frame(to, k, (uint8_t)i, from->frame_on_air.bytes,
+                                   from->frame_on_air.len, 0);
+        }
+    }
+}
+
 void kb_step(kb_swarm_t *sw, const double *travel_m, const double *floor, const double *rnb_range_m,
              const int32_t *rnb_class, const int32_t *rnb_other, double *moved_m)
 {
     const uint32_t n = sw->n;
     for (uint32_t i = 0; i < n; i++)
         rnb_emu_scene(&sw->rnb[i], &rnb_range_m[i * RNB_N_SECTORS], &rnb_class[i * RNB_N_SECTORS]);
-    for (uint32_t t = 0; t < KB_TICK_MS * 1000u; t += KB_RNB_SLICE_US) {
-        for (uint32_t i = 0; i < n; i++) {
-            if (rnb_emu_run(&sw->rnb[i], KB_RNB_SLICE_US) == 0)
-                continue;
-            /* robot i's burst reaches every robot j that sees i, in the sector it sees i in */
-            uint8_t id = rnb_emu_own_id(&sw->rnb[i]);
-            for (uint32_t j = 0; j < n; j++) {
-                if (j == i)
-                    continue;
-                for (uint8_t k = 0; k < RNB_N_SECTORS; k++) {
-                    uint32_t at = j * RNB_N_SECTORS + k;
-                    if (rnb_class[at] == RNB_SECTOR_CLASS_ROBOT && rnb_other[at] == (int32_t)i)
-                        rnb_sim_hear(&sw->rnb[j].sim, k, id, 0);
-                }
-            }
-        }
-    }
+    for (uint32_t t = 0; t < KB_TICK_MS * 1000u; t += KB_RNB_SLICE_US)
+        for (uint32_t i = 0; i < n; i++)
+            pass_on(sw, i, rnb_emu_run(&sw->rnb[i], KB_RNB_SLICE_US), rnb_class, rnb_other);
     for (uint32_t i = 0; i < n; i++)
         llc_host_cycle(&sw->llc[i], &travel_m[2 * i], &floor[4 * i], &moved_m[2 * i]);
 }
+
+/* The IR data link's fault: per mark of a data frame, the probability (ppm) that robot i's
+ * receivers see it one unit T off (a symbol error); and the errors made so far. */
+void kb_rnb_ir_symbol_error_ppm(kb_swarm_t *sw, uint32_t i, uint32_t ppm) { sw->rnb[i].sim.symbol_error_ppm = ppm; }
+uint32_t kb_rnb_ir_symbol_errors(kb_swarm_t *sw, uint32_t i) { return sw->rnb[i].sim.symbol_errors; }
+uint32_t kb_rnb_ir_frames(kb_swarm_t *sw, uint32_t i) { return sw->rnb[i].sim.frames_started; }
+uint32_t kb_rnb_ir_aborts(kb_swarm_t *sw, uint32_t i) { return sw->rnb[i].sim.frames_aborted; }
 
 /* ---- the hardware around the cores, and faults */
 void kb_llc_encoder_stuck(kb_swarm_t *sw, uint32_t i, uint32_t side, int on) { sw->llc[i].encoder_stuck[side & 1u] = (uint8_t)(on != 0); }

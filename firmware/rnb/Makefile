@@ -116,10 +116,18 @@ $(FUZZER): test/fuzz_rnb.c $(PORTABLE_SRCS) $(TEST_HEADERS)
 	@mkdir -p $(@D) $(BUILD)/fuzz/corpus
 	$(CLANG) $(CFLAGS_FUZZ) $(INCLUDES) test/fuzz_rnb.c $(PORTABLE_SRCS) -o $@
 
-fuzz-short: $(FUZZER)
-	./$(FUZZER) -max_total_time=$(FUZZ_SHORT_SECONDS) -seed=1 -max_len=512 $(BUILD)/fuzz/corpus
+# and over the IR data frame decoder alone: round trips and arbitrary edges (test/fuzz_irdata.c)
+FUZZER_IRD := $(BUILD)/fuzz/fuzz_irdata
+$(FUZZER_IRD): test/fuzz_irdata.c core/rnb_irdata.c $(COMMON)/kobot_crc.c $(TEST_HEADERS)
+	@mkdir -p $(@D) $(BUILD)/fuzz/corpus_irdata
+	$(CLANG) $(CFLAGS_FUZZ) $(INCLUDES) test/fuzz_irdata.c core/rnb_irdata.c $(COMMON)/kobot_crc.c -o $@
 
-fuzz: $(FUZZER)
+fuzz-short: $(FUZZER) $(FUZZER_IRD)
+	./$(FUZZER) -max_total_time=$(FUZZ_SHORT_SECONDS) -seed=1 -max_len=512 $(BUILD)/fuzz/corpus
+	./$(FUZZER_IRD) -max_total_time=$(FUZZ_SHORT_SECONDS) -seed=1 -max_len=512 $(BUILD)/fuzz/corpus_irdata
+
+fuzz: $(FUZZER) $(FUZZER_IRD)
 	./$(FUZZER) -max_total_time=$(FUZZ_SECONDS) -max_len=512 $(BUILD)/fuzz/corpus
+	./$(FUZZER_IRD) -max_total_time=$(FUZZ_SECONDS) -max_len=512 $(BUILD)/fuzz/corpus_irdata
 
 test: firmware host-test qemu-test fuzz-short

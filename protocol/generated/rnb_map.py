@@ -51,7 +51,7 @@ class Status(enum.IntFlag):
     IR_SENT = 1 << 9  # a data frame from the IR outbox went on air whole
     IR_RECEIVED = 1 << 10  # the IR inbox holds a frame not yet consumed (ir_rx_tag != 0)
     IR_CRC_FAILED = 1 << 11  # an IR data frame was heard whole but its CRC-16 did not match (err_ir_crc)
-    IR_COLLIDED = 1 << 12  # an IR data frame was broken by another transmission: one heard broken after its header, or this board's own frame aborted because another carrier appeared in its spaces (err_ir_collision)
+    IR_COLLIDED = 1 << 12  # an IR data frame was broken: one heard broken after its header (another transmission, or noise), or this board's own frame aborted because another carrier appeared in its spaces (err_ir_collision)
     IR_TX_BUSY = 1 << 13  # the IR outbox holds a frame waiting for the channel or on air
 
 

@@ -55,7 +55,7 @@ typedef enum {
 #define RNB_STATUS_IR_SENT (1u << 9) /* a data frame from the IR outbox went on air whole */
 #define RNB_STATUS_IR_RECEIVED (1u << 10) /* the IR inbox holds a frame not yet consumed (ir_rx_tag != 0) */
 #define RNB_STATUS_IR_CRC_FAILED (1u << 11) /* an IR data frame was heard whole but its CRC-16 did not match (err_ir_crc) */
-#define RNB_STATUS_IR_COLLIDED (1u << 12) /* an IR data frame was broken by another transmission: one heard broken after its header, or this board's own frame aborted because another carrier appeared in its spaces (err_ir_collision) */
+#define RNB_STATUS_IR_COLLIDED (1u << 12) /* an IR data frame was broken: one heard broken after its header (another transmission, or noise), or this board's own frame aborted because another carrier appeared in its spaces (err_ir_collision) */
 #define RNB_STATUS_IR_TX_BUSY (1u << 13) /* the IR outbox holds a frame waiting for the channel or on air */
 #define RNB_STATUS_STICKY_MASK 0x1A7Eu
 

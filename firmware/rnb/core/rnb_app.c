@@ -40,8 +40,13 @@ static void read_config(const rnb_app_t *app, rnb_config_t *c)
 static void on_apply(void *ctx, const kobot_block_desc_t *block, const uint8_t *data)
 {
     rnb_app_t *app = ctx;
-    if (block->offset == RNB_BLOCK_IR_OUTBOX_OFFSET)
-        rnb_link_outbox(&app->link, data, app->own_id);
+    if (block->offset == RNB_BLOCK_IR_OUTBOX_OFFSET) {
+        /* The ID as configured now, even if the scan that applies it has not come yet: the
+         * sender's MAC covers the ID it just configured. */
+        uint8_t id = app->own_id;
+        kobot_regfile_device_read(&app->rf, RNB_REG_ROBOT_ID, &id, 1);
+        rnb_link_outbox(&app->link, data, id);
+    }
     else if (block->offset == RNB_BLOCK_COMMAND_OFFSET)
         rnb_link_consume(&app->link, data[RNB_REG_IR_RX_CONSUME - RNB_BLOCK_COMMAND_OFFSET]);
 }

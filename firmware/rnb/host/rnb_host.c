@@ -56,3 +56,50 @@ void rnb_sim_burst(void *s, uint8_t sector, uint8_t id, uint32_t delay_us)
 uint32_t rnb_sim_run(void *s, uint32_t us) { return rnb_sim_run_us(s, us); }
 uint32_t rnb_sim_bursts_emitted(void *s) { return ((rnb_sim_t *)s)->bursts_emitted; }
 uint32_t rnb_sim_address_conflicts(void *s) { return ((rnb_sim_t *)s)->bus.address_conflicts; }
+
+/* The IR data link, for the cross-checks against kobot.controller.irlink (tests/test_irlink_firmware.py):
+ * the firmware's own decoder fed marks (start, end in us), polled every 100 us as the board's
+ * main loop does. Returns the frame's length with its bytes in out, or -(rnb_ird_result_t). */
+int rnb_host_ird_decode(const uint32_t *start_us, const uint32_t *end_us, uint32_t n, uint8_t *out)
+{
+    rnb_ird_rx_t rx;
+    rnb_ird_rx_init(&rx);
+    if (n == 0)
+        return 0;
+    uint32_t next = 0;
+    uint8_t in_mark = 0;
+    int result = 0;
+    for (uint32_t t = (start_us[0] / 100u) * 100u; t < end_us[n - 1u] + 10000u; t += 100u) {
+        while (next < n) {
+            uint32_t e = in_mark ? end_us[next] : start_us[next];
+            if (e > t)
+                break;
+            rnb_ird_rx_edge(&rx, e, (uint8_t)!in_mark);
+            if (in_mark)
+                next++;
+            in_mark = (uint8_t)!in_mark;
+        }
+        rnb_ird_result_t r = rnb_ird_rx_poll(&rx, t);
+        if (r == RNB_IRD_FRAME) {
+            memcpy(out, rx.buf, rx.len);
+            result = rx.len;
+        } else if (r != RNB_IRD_NONE) {
+            result = -(int)r;
+        }
+    }
+    return result;
+}
+
+/* Another robot's data frame reaches receiver `sector` of the simulated board. */
+void rnb_sim_data_frame(void *s, uint8_t sector, uint8_t owner, const uint8_t *bytes, uint8_t n,
+                        uint32_t delay_us)
+{
+    rnb_sim_hear_frame(s, sector, owner, bytes, n, delay_us);
+}
+uint32_t rnb_sim_frames_started(void *s) { return ((rnb_sim_t *)s)->frames_started; }
+uint8_t rnb_sim_frame_on_air(void *s, uint8_t *out)
+{
+    rnb_sim_t *sim = s;
+    memcpy(out, sim->frame_on_air.bytes, sim->frame_on_air.len);
+    return sim->frame_on_air.len;
+}

@@ -115,7 +115,9 @@ static void pump(rnb_sim_t *s, rnb_sim_receiver_t *r, uint32_t now)
                     compact(r);
                 added = 1;
                 int32_t shift = 0;
-                if (src->entry >= 2u && src->entry + 1u < n_entries && s->symbol_error_ppm &&
+                /* noise on what others send; the board's own leak is its own carrier anyway */
+                if (src->owner != RNB_SIM_OWN && src->entry >= 2u && src->entry + 1u < n_entries &&
+                    s->symbol_error_ppm &&
                     ir_rand(&s->rng) % 1000000u < s->symbol_error_ppm) {
                     shift = (ir_rand(&s->rng) & 1u) ? (int32_t)RNB_IR_T_US : -(int32_t)RNB_IR_T_US;
                     s->symbol_errors++;
