@@ -5,7 +5,7 @@
 #   sudo sh install.sh --robot-id 3
 #
 # What it does, each step also in docs/robot.md ('Installing on the robot'):
-#   1. apt: python3-venv python3-numpy python3-smbus2 python3-serial python3-opencv
+#   1. apt: python3-venv python3-numpy python3-smbus2 python3-serial python3-crcmod python3-opencv
 #      python3-picamera2 i2c-tools (Raspberry Pi OS's own builds: PyPI has no numpy or OpenCV
 #      wheels for the Zero's ARMv6), and turns the I2C bus on (raspi-config);
 #   2. a `kobot` system user in the groups i2c, video and dialout;
@@ -31,7 +31,7 @@ ROBOT_ID=""
 MAX_ROBOT_ID=254
 DO_APT=yes
 DO_SYSTEM=yes
-APT_PACKAGES="python3-venv python3-numpy python3-smbus2 python3-serial python3-opencv python3-picamera2 i2c-tools"
+APT_PACKAGES="python3-venv python3-numpy python3-smbus2 python3-serial python3-crcmod python3-opencv python3-picamera2 i2c-tools"
 
 usage() { sed -n '2,23p' "$0" | sed 's/^# \{0,1\}//'; exit 2; }
 while [ $# -gt 0 ]; do

@@ -53,6 +53,12 @@ def _pec(data: bytes) -> int:
     return crc
 
 
+def _read_not_last() -> OSError:
+    # i2c-bcm2835: "only one read message supported, has to be last"
+    return OSError(errno.EOPNOTSUPP, os.strerror(errno.EOPNOTSUPP)
+                   + " (i2c-bcm2835 takes a read only as the last message)")
+
+
 def _nak(address: int) -> OSError:
     return OSError(errno.EREMOTEIO, os.strerror(errno.EREMOTEIO) + f" (no ACK from 0x{address:02X})")
 
@@ -206,13 +212,19 @@ class VirtualBus:
 
     def i2c_rdwr(self, *i2c_msgs) -> None:
         """Combined transaction of smbus2 ``i2c_msg`` objects (repeated START between them)."""
-        for msg in i2c_msgs[:-1]:
-            if msg.flags & I2C_M_RD:  # i2c-bcm2835: "only one read message supported, has to be last"
-                raise OSError(errno.EOPNOTSUPP, os.strerror(errno.EOPNOTSUPP)
-                              + " (i2c-bcm2835 takes a read only as the last message)")
         faults = self.faults
-        if len(i2c_msgs) <= 2 and self._one_transfer(i2c_msgs, faults):
-            return
+        if len(i2c_msgs) == 2:  # [write, read], a register read: first, as it is the commonest
+            w, r = i2c_msgs
+            if w.flags & I2C_M_RD:
+                raise _read_not_last()
+            if self._one_transfer(w, r, faults):
+                return
+        else:
+            for msg in i2c_msgs[:-1]:
+                if msg.flags & I2C_M_RD:
+                    raise _read_not_last()
+            if len(i2c_msgs) == 1 and self._one_transfer(i2c_msgs[0], None, faults):
+                return
         with self._lock:
             addr = slave = None
             for msg in i2c_msgs:
@@ -242,22 +254,20 @@ class VirtualBus:
             if slave is not None:
                 slave.stop()
 
-    def _one_transfer(self, msgs, faults: BusFaults) -> bool:
-        """[write] or [write, read] to one slave that takes a whole transaction in one call
-        (``transfer``): the same events, fault draws and order as the general path; False when
-        the messages are anything else (the general path then runs)."""
-        w = msgs[0]
+    def _one_transfer(self, w, r, faults: BusFaults) -> bool:
+        """[write ``w``] or [write ``w``, read ``r``] to one slave that takes a whole transaction
+        in one call (``transfer``): the same events, fault draws and order as the general path;
+        False when the messages are anything else (the general path then runs)."""
         if w.flags & I2C_M_RD:
             return False
-        r = msgs[1] if len(msgs) == 2 else None
-        if r is not None and (r.addr != w.addr or not r.flags & I2C_M_RD):
+        address = w.addr
+        if r is not None and (r.addr != address or not r.flags & I2C_M_RD):
             return False
-        slave = self.devices.get(w.addr)
-        transfer = getattr(slave, "transfer", None)
+        transfer = getattr(self.devices.get(address), "transfer", None)
         if transfer is None:
             return False
         with self._lock:
-            slave = self._slave(w.addr)
+            self._slave(address)
             self.transactions += 1
             n = w.len
             if n > 1 and faults.drop_write_rate > 0 and faults.roll(
@@ -266,11 +276,12 @@ class VirtualBus:
             if r is None:
                 transfer(w.buf, n, None, 0)
                 return True
-            transfer(w.buf, n, r.buf, r.len)  # straight from and into the messages' buffers
+            n_read = r.len
+            transfer(w.buf, n, r.buf, n_read)  # straight from and into the messages' buffers
             if faults.bit_flip_rate > 0:
-                data = bytearray(ctypes.string_at(r.buf, r.len))
+                data = bytearray(ctypes.string_at(r.buf, n_read))
                 faults.flip(data)
-                ctypes.memmove(r.buf, bytes(data), r.len)
+                ctypes.memmove(r.buf, bytes(data), n_read)
             return True
 
     # ------------------------------------------------------------------ smbus2 API

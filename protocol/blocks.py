@@ -77,6 +77,17 @@ class BlockCodec:
     WRITABLE: ClassVar[bool]
     FORMAT: ClassVar
     FIELDS: ClassVar[tuple[FieldSpec, ...]]
+    # made once per block class (below), for the clients' per-cycle path
+    POINTER: ClassVar[bytes]      # the register pointer byte that starts a transaction on it
+    READ_WHAT: ClassVar[str]      # how an error names a read of it
+    WRITE_WHAT: ClassVar[str]     # ... and a write
+
+    def __init_subclass__(cls, **kw) -> None:
+        super().__init_subclass__(**kw)
+        if "OFFSET" in cls.__dict__:
+            cls.POINTER = bytes([cls.OFFSET])
+            cls.READ_WHAT = f"read of block {cls.NAME!r}"
+            cls.WRITE_WHAT = f"write of block {cls.NAME!r}"
 
     @classmethod
     def _plan(cls):
@@ -147,9 +158,11 @@ class BlockCodec:
         data = bytes(data)
         if len(data) != cls.SIZE:
             raise ValueError(f"{cls.NAME}: expected {cls.SIZE} bytes, got {len(data)}")
-        if cls.HAS_CRC and check_crc:
-            check_block(cls, data)
-        return cls._codec()[0](cls.FORMAT.unpack(data))
+        if cls.HAS_CRC and check_crc and \
+                block_crc(cls.ADDRESS, cls.OFFSET, data[:-2]) != int.from_bytes(data[-2:], "big"):
+            check_block(cls, data)  # raises CrcError, saying what was expected
+        codec = cls.__dict__.get("_CODEC") or cls._codec()
+        return codec[0](cls.FORMAT.unpack(data))
 
     def to_raw(self) -> list:
         """Raw values of every register in wire order, range-checked (ValueError names the field)."""

@@ -116,6 +116,7 @@ class BoardClient:
         self.stats = LinkStats()
         self.clock = clock
         self.deadline: float | None = None
+        self._read_ops: dict[type, object] = {}  # block class -> one read attempt (read_block)
 
     def set_deadline(self, deadline: float | None) -> None:
         """No attempt starts after ``deadline`` (of ``clock``); None: no limit."""
@@ -127,18 +128,34 @@ class BoardClient:
             limit(max(self.deadline - self.clock(), 0.0))
 
     # ------------------------------------------------------------------ raw operations
-    def _retry(self, what: str, op):
+    def _retry(self, what, op):
+        """``op()``, retried on the errors a noisy bus gives; ``what`` names the operation in
+        errors: a string, or a callable that makes it (only an error needs the text)."""
         self.stats.operations += 1
+        deadline = self.deadline
+        if deadline is not None:
+            if self.clock() >= deadline:
+                self.stats.failures += 1
+                self.stats.timeouts += 1
+                raise BoardCommunicationError(
+                    f"{self.name}: {_what(what)} not started: the cycle's time budget is spent (a "
+                    "slow or hung link)", "timeout")
+            limit = getattr(self.transport, "limit_next_operation", None)
+            if limit is not None:
+                limit(max(deadline - self.clock(), 0.0))
+        try:  # the first attempt, as every operation on a healthy bus: nothing else to do
+            return op()
+        except (CrcError, _VerifyMismatch, OSError) as exc:
+            first = exc
+        return self._retry_after(_what(what), op, first)
+
+    def _retry_after(self, what: str, op, first: Exception):
+        """The rest of :meth:`_retry` once the first attempt raised ``first``: its error counted
+        (or raised, for a lost link or an error that is not the bus's), then the retries."""
         last: Exception | None = None
         cause = "io"
         attempts = 0
         limit = getattr(self.transport, "limit_next_operation", None)
-        if self.deadline is not None and self.clock() >= self.deadline:
-            self.stats.failures += 1
-            self.stats.timeouts += 1
-            raise BoardCommunicationError(
-                f"{self.name}: {what} not started: the cycle's time budget is spent (a slow or "
-                "hung link)", "timeout")
         for attempt in range(self.retries + 1):
             if attempt:
                 if self.deadline is not None and self.clock() >= self.deadline:
@@ -146,11 +163,13 @@ class BoardClient:
                 self.stats.retries += 1
                 if self.retry_delay_s:
                     time.sleep(self.retry_delay_s)
-            if limit is not None and self.deadline is not None:
-                limit(max(self.deadline - self.clock(), 0.0))
+                if limit is not None and self.deadline is not None:
+                    limit(max(self.deadline - self.clock(), 0.0))
             attempts += 1
             try:
-                return op()
+                if attempt:
+                    return op()
+                raise first
             except CrcError as exc:
                 self.stats.crc_errors += 1
                 last, cause = exc, "crc"
@@ -187,13 +206,22 @@ class BoardClient:
             if len(data) != length:
                 raise OSError(errno.EIO, f"short read: {len(data)} of {length} bytes")
             return data
-        return self._retry(f"read 0x{offset:02X}+{length}", op)
+        return self._retry(lambda: f"read 0x{offset:02X}+{length}", op)
 
     def read_block(self, cls: type[BlockCodec]):
+        op = self._read_ops.get(cls)
+        if op is None:
+            op = self._read_ops[cls] = self._read_op(cls)
+        return self._retry(cls.READ_WHAT, op)
+
+    def _read_op(self, cls: type[BlockCodec]):
+        """One attempt at reading ``cls``, made once per block (a controller reads the same
+        blocks every cycle): the transport is looked up at each call, so it can be replaced."""
+        pointer, size, decode = bytes([cls.OFFSET]), cls.SIZE, cls.from_bytes
+
         def op():
-            data = self.transport.write_read(self.address, bytes([cls.OFFSET]), cls.SIZE)
-            return cls.from_bytes(data)
-        return self._retry(f"read of block {cls.NAME!r}", op)
+            return decode(self.transport.write_read(self.address, pointer, size))
+        return op
 
     def write_block(self, block: BlockCodec, verify: bool = False) -> None:
         """Write one block in one transaction (CRC appended). With ``verify`` the block is read
@@ -204,19 +232,20 @@ class BoardClient:
     def _write_payload(self, block: BlockCodec, payload: bytes, verify: bool) -> None:
         """:meth:`write_block` with the block's bytes (``block.to_bytes()``) already made."""
         cls = type(block)
+        message = cls.POINTER + payload
 
         def op():
-            self.transport.write(self.address, bytes([cls.OFFSET]) + payload)
+            self.transport.write(self.address, message)
             if verify:
                 self._limit_to_deadline()  # the read-back shares the budget too
-                back = self.transport.write_read(self.address, bytes([cls.OFFSET]), cls.SIZE)
+                back = self.transport.write_read(self.address, cls.POINTER, cls.SIZE)
                 if back != payload:  # bytes for bytes: the board holds exactly what was sent
                     if len(back) != cls.SIZE:
                         raise ValueError(f"{cls.NAME}: expected {cls.SIZE} bytes, got {len(back)}")
                     check_block(cls, back)  # a corrupt read-back is a CRC error, not a mismatch
                     raise _VerifyMismatch(f"block {cls.NAME!r} read back differently "
                                           f"({back.hex()} vs {payload.hex()})")
-        self._retry(f"write of block {cls.NAME!r}", op)
+        self._retry(cls.WRITE_WHAT, op)
 
     # ------------------------------------------------------------------ identity
     def identity_problems(self, ident: Identity) -> list[str]:
@@ -259,6 +288,11 @@ class BoardClient:
 
 class _VerifyMismatch(Exception):
     pass
+
+
+def _what(what) -> str:
+    """An operation's name for an error: given as text or as a function that makes it."""
+    return what if isinstance(what, str) else what()
 
 
 def _changed(block, **changes):

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import binascii
 import struct
+import sys
 import zlib
 from array import array
 
@@ -87,13 +88,44 @@ def crc16_block(data: bytes | bytearray | memoryview, crc: int = BLOCK_CRC_INIT)
     return crc
 
 
-def block_crc(address: int, offset: int, body: bytes | bytearray | memoryview) -> int:
-    """The check of one block: CRC-16 over (7-bit I2C address, register offset, the block's bytes
-    before its CRC). Covering the address and the offset means a block read from the wrong board,
-    or written at a pointer that a bit error moved, never checks out."""
+def block_crc_python(address: int, offset: int, body: bytes | bytearray | memoryview) -> int:
+    """:func:`block_crc` in Python (the word table above): what runs without crcmod's C code."""
     table = _CRC16_WORDS or _word_table()
     # the (address, offset) prefix is one word, taken from the initial value
     return crc16_block(body, table[BLOCK_CRC_INIT ^ ((address & 0x7F) << 8 | (offset & 0xFF))])
+
+
+def _crcmod_block_crc():
+    """:func:`block_crc` through crcmod's C extension (on a robot Raspberry Pi OS Bookworm's
+    python3-crcmod), or None where crcmod is missing or runs in pure Python. A controller checks
+    two or three blocks per cycle: in C that is ~0.3 us a block instead of ~3 us here."""
+    try:
+        import crcmod
+    except ImportError:
+        return None
+    # its pure-Python fallback (no compiler when it was installed) is no faster than ours
+    if not getattr(sys.modules.get("crcmod.crcmod"), "_usingExtension", False):
+        return None
+    crc = crcmod.mkCrcFun(0x10000 | BLOCK_CRC_POLY, initCrc=BLOCK_CRC_INIT, rev=False, xorOut=0)
+    starts: dict[int, int] = {}  # (address, offset) word -> the register after it
+
+    def block_crc(address: int, offset: int, body: bytes | bytearray | memoryview) -> int:
+        key = (address & 0x7F) << 8 | (offset & 0xFF)
+        start = starts.get(key)
+        if start is None:
+            start = starts[key] = crc(key.to_bytes(2, "big"))
+        return crc(body, start)
+
+    block_crc.__doc__ = block_crc_python.__doc__
+    return block_crc
+
+
+#: The check of one block: CRC-16 over (7-bit I2C address, register offset, the block's bytes
+#: before its CRC), ``block_crc(address, offset, body) -> int``. Covering the address and the
+#: offset means a block read from the wrong board, or written at a pointer that a bit error
+#: moved, never checks out. crcmod's C code when it is there, else :func:`block_crc_python`
+#: (the same values: tests/test_protocol_crc.py checks both against crcmod's definition).
+block_crc = _crcmod_block_crc() or block_crc_python
 
 
 def seal(address: int, offset: int, body: bytes | bytearray | memoryview) -> bytes:

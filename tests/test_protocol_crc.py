@@ -6,10 +6,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from kobot.protocol import crc as crc_module
 from kobot.protocol.crc import (
     BLOCK_CRC_INIT,
     BLOCK_CRC_POLY,
     block_crc,
+    block_crc_python,
     check_ok,
     crc8,
     crc16,
@@ -57,7 +59,22 @@ def test_the_block_check_agrees_with_crcmod_for_any_length_board_and_offset(body
     initial value: all of it checked against crcmod's bitwise definition."""
     reference = crcmod.mkCrcFun(0x1A2EB, initCrc=0xFFFF, rev=False, xorOut=0)
     assert crc16_block(body) == reference(body)
-    assert block_crc(address, offset, body) == reference(bytes([address, offset]) + body)
+    want = reference(bytes([address, offset]) + body)
+    # the Python tables (a robot without crcmod's C code) and what block_crc runs here
+    assert block_crc_python(address, offset, body) == want
+    assert block_crc(address, offset, body) == want
+    assert block_crc(address, offset, bytearray(body)) == want
+    assert block_crc(address, offset, memoryview(body)) == want
+
+
+def test_block_crc_runs_crcmods_c_code_where_it_is_built_and_the_python_tables_elsewhere():
+    """The clients check every block they read: in C when crcmod has its extension (a robot
+    with python3-crcmod), in Python otherwise; both are the same function of the bytes."""
+    import sys
+
+    uses_c = getattr(sys.modules.get("crcmod.crcmod"), "_usingExtension", False)
+    assert (block_crc is not block_crc_python) == bool(uses_c)
+    assert crc_module._crcmod_block_crc() is None or uses_c
 
 
 @pytest.mark.parametrize("size", [16, 22, 44, 64])
