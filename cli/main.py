@@ -23,7 +23,7 @@ EXIT_HARDWARE = 3  # a bus, port or board that is missing or does not answer
 SUBCOMMAND_MODULES = (
     "kobot.protocol.cli",          # kobot protocol generate|check|docs
     "kobot.cli.demo",   # kobot demo
-    "kobot.cli.run",    # kobot run
+    "kobot.cli.run",    # kobot run, kobot calibrate
     "kobot.cli.flash",  # kobot flash
     "kobot.cli.rnb",    # kobot rnb id|set-id
     "kobot.cli.doctor",  # kobot doctor
@@ -34,6 +34,16 @@ SUBCOMMAND_MODULES = (
     "kobot.cli.logs",              # kobot log export, kobot replay
     "kobot.cli.bench",  # kobot bench
 )
+#: which module registers each command: `kobot run ...` imports only kobot.cli.run (importing
+#: every command's module cost 0.3 s of CPU at each start). tests/test_cli_help.py checks it
+#: against what the modules register; a command missing here just takes the full parser.
+COMMAND_MODULES = {
+    "protocol": "kobot.protocol.cli", "demo": "kobot.cli.demo", "run": "kobot.cli.run",
+    "calibrate": "kobot.cli.run", "flash": "kobot.cli.flash", "rnb": "kobot.cli.rnb",
+    "doctor": "kobot.cli.doctor", "emulate": "kobot.cli.emulate", "sim": "kobot.cli.sim",
+    "experiment": "kobot.cli.sim", "nas": "kobot.cli.nas", "swarm": "kobot.cli.swarm",
+    "log": "kobot.cli.logs", "replay": "kobot.cli.logs", "bench": "kobot.cli.bench",
+}
 
 
 class Parser(argparse.ArgumentParser):
@@ -43,7 +53,9 @@ class Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: {message} (see {self.prog} --help)\n")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The `kobot` parser with every command; with ``command`` (a command name), only that
+    command's module is imported and registered (the full parser when that does not give it)."""
     parser = Parser(
         prog="kobot",
         description="Kobot-T swarm stack: protocol tools, emulator, controller and simulator.",
@@ -53,6 +65,12 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"kobot {kobot_version()}",
                         help="print kobot's version and exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    only = COMMAND_MODULES.get(command) if command else None
+    if only is not None and importlib.util.find_spec(only) is not None:
+        importlib.import_module(only).register(sub)
+        if command in sub.choices:
+            return parser
+        return build_parser()
     for name in SUBCOMMAND_MODULES:
         if importlib.util.find_spec(name) is None:
             continue
@@ -66,7 +84,8 @@ def main(argv: list[str] | None = None) -> int:
         # (numba's alone are ~10^5): they took 0.3 s of CPU after a run had printed its result.
         # atexit runs this last of its functions, after the others' cleanups.
         atexit.register(gc.freeze)
-    parser = build_parser()
+    words = sys.argv[1:] if argv is None else argv
+    parser = build_parser(words[0] if words and not words[0].startswith("-") else None)
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()

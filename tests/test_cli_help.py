@@ -113,3 +113,47 @@ def test_kobot_version_is_the_packages_version():
     from pathlib import Path
 
     assert (Path(kobot.__file__).parent / "py.typed").is_file()
+
+
+def test_each_command_is_found_in_the_module_that_registers_it():
+    """`kobot CMD` imports only CMD's module (kobot.cli.main.COMMAND_MODULES): that table names,
+    for every command of the full parser, the module that really registers it."""
+    import importlib
+
+    from kobot.cli.main import COMMAND_MODULES, SUBCOMMAND_MODULES
+
+    registered = {}
+    for name in SUBCOMMAND_MODULES:
+        sub = argparse.ArgumentParser().add_subparsers()
+        importlib.import_module(name).register(sub)
+        registered.update(dict.fromkeys(sub.choices, name))
+    assert registered == COMMAND_MODULES
+    full = build_parser()._subparsers._group_actions[0].choices
+    assert set(full) == set(COMMAND_MODULES)
+    for command, module in COMMAND_MODULES.items():
+        only = build_parser(command)._subparsers._group_actions[0].choices
+        assert set(only) == {c for c, m in COMMAND_MODULES.items() if m == module}
+
+
+def test_a_command_starts_without_importing_the_other_commands(monkeypatch):
+    code = ("import sys; from kobot.cli.main import build_parser; build_parser('run'); "
+            "print(' '.join(sorted(sys.modules)))")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120, check=True)
+    imported = set(proc.stdout.split())
+    assert "kobot.cli.run" in imported
+    for other in ("kobot.cli.swarm", "kobot.cli.supervisor", "kobot.cli.bench", "kobot.cli.sim",
+                  "kobot.controller.supervision", "kobot.protocol.stm32_bootloader"):
+        assert other not in imported
+    # and `kobot run ...` asks for just that command's parser
+    from kobot.cli import main as cli_main
+
+    asked = []
+    real = cli_main.build_parser
+    monkeypatch.setattr(cli_main, "build_parser", lambda command=None: asked.append(command)
+                        or real(command))
+    with pytest.raises(SystemExit):
+        cli_main.main(["run", "--help"])
+    with pytest.raises(SystemExit):
+        cli_main.main(["--version"])
+    assert asked == ["run", None]
