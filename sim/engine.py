@@ -23,6 +23,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from kobot.controller.behaviours.dispatch import algo_code, behaviour_step, uses_q_table
+from kobot.controller.behaviours.epsilon import keep_smaller_epsilon
 from kobot.controller.behaviours.layout import (
     ALGO_NAMES,
     ALGO_SHARES,
@@ -269,9 +270,10 @@ def share_on_cue(qt, ct):
 
 
 @jitable
-def share_at_meetings(qt, ct):
+def share_at_meetings(bparams, qt, ct, st):
     """SRLA exchange of the reference simulator's talk at 03d9b2e: every pair that met this step
-    averages its two tables (each pair once). Returns the number of pairs."""
+    averages its two tables (each pair once) and both keep the smaller epsilon (st: the trial's
+    behaviour states). Returns the number of pairs."""
     n = ct.shape[0]
     pairs = 0
     for i in range(n):
@@ -283,18 +285,19 @@ def share_at_meetings(qt, ct):
         if ct[j, CMD_SHARE] == 1.0 and int(ct[j, CMD_PARTNER_ID]) == i and j < i:
             continue  # both reported the meeting: the pair was averaged at j
         average_q(qt[i], qt[j])
+        keep_smaller_epsilon(bparams, st[i], st[j])
         pairs += 1
     return pairs
 
 
 @jitable
-def share(bparams, qt, ct):
+def share(bparams, qt, ct, st):
     """The SRLA exchange of one trial and step under the profile's sharing rule."""
     rule = int(bparams[PARAM_SHARING_RULE])
     if rule == SHARE_CUE_MAX_ALL:
         return share_on_cue(qt, ct)
     if rule == SHARE_MEET_AVERAGE:
-        return share_at_meetings(qt, ct)
+        return share_at_meetings(bparams, qt, ct, st)
     return share_q_tables(qt, ct)
 
 
@@ -332,7 +335,7 @@ def run_steps(algo, wparams, bparams, world, sense, obs, state, q, cmd, v_left, 
                 v_right[t, i] = vr
             sent_back[t] += W.step_trial(wparams, wt, v_left[t], v_right[t], dt_s, ntr, st)
             if ALGO_SHARES[algo]:
-                merges[t] += share(bparams, q[t], cmd[t])
+                merges[t] += share(bparams, q[t], cmd[t], state[t])
             if slot >= 0:
                 nas[t, slot] = W.nas_trial(wparams, wt)
 

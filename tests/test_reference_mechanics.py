@@ -12,6 +12,7 @@ import pytest
 from kobot.controller.behaviours import layout as L
 from kobot.controller.behaviours.dispatch import algo_code, behaviour_step
 from kobot.controller.behaviours.encounter import wait_time_s
+from kobot.controller.behaviours.params import BehaviourParams
 from kobot.controller.behaviours.qtable import average_q, update_q
 from kobot.controller.behaviours.state import new_command, new_observation, new_state
 from kobot.sim.engine import SimSetup, share_at_meetings, share_on_cue, simulate
@@ -267,7 +268,9 @@ def test_a_pair_that_meets_averages_its_tables_to_three_decimals():
     cmd = np.zeros((2, L.CMD_SIZE))
     cmd[:, L.CMD_SHARE] = 1.0
     cmd[0, L.CMD_PARTNER_ID], cmd[1, L.CMD_PARTNER_ID] = 1, 0
-    assert share_at_meetings(q, cmd) == 1
+    params = BehaviourParams().to_array()
+    st = np.stack([new_state(), new_state()])
+    assert share_at_meetings(params, q, cmd, st) == 1
     assert list(q[0, 0]) == list(q[1, 0]) == [1.5, 0.25]
     a, b = np.array([[np.nan]]), np.array([[np.nan]])
     average_q(a, b)

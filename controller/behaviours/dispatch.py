@@ -23,7 +23,7 @@ from .encounter import (
     wait_blocked,
 )
 from .goto import end_action
-from .landmark_memory import lba_free_step, lba_observe
+from .landmark_memory import lba_free_step, lba_met_robot, lba_observe
 from .layout import (
     ALGO_BEECLUST,
     ALGO_LBA,
@@ -74,6 +74,8 @@ def behaviour_step(algo_code, state, q, params, obs, rand, cmd):
         social = social_step(state, obs, params, rand, cmd, sector)
         if mode == MODE_GOTO:
             end_action(state, obs, False)  # a meeting ends an action (or a return), no reward
+        if algo_code == ALGO_LBA and sector >= 0:
+            lba_met_robot(state, obs, params, cue)  # (lba_vector_per_landmark) learn here
         if ALGO_SHARES[algo_code]:
             rule = int(params[PARAM_SHARING_RULE])
             if rule == SHARE_PAIR_MAX_AT_WAIT and social == SOCIAL_WAIT_STARTED:

@@ -8,16 +8,32 @@ about where the cue is, and replaying them only adds odometry error. The memory 
 every cue entry (a successful return or a new find overwrites it); one memory per robot. A return
 is re-armed once its landmark has left the field of view, so the robot does not start again and
 again while it still sees the marker it has just left.
+
+The reference simulator's LBA (github arash-sadeghi/RLA, HEADER.py at 03d9b2e and b61e1d7) is
+here too, as three switches (off by default; docs/design/fidelity.md R35):
+
+- ``lba_vector_per_landmark``: one vector per landmark. Seeing a landmark that has none makes
+  the robot want one; it learns it (its position relative to the last landmark seen) when it
+  meets a robot on the cue with no landmark in view. Seeing a landmark that has one, while no
+  return runs, starts the return from it (on the cue or off it).
+- ``lba_drive_straight``: the return heads once for landmark + vector and drives straight on;
+  there is no arrival and the cue does not end it: a meeting (which ends it, in dispatch) or a
+  hit does.
+- ``lba_forget_after_hits``: every return that ends in a hit adds one to the count of the last
+  landmark seen, never reset; at the limit that landmark's memory is forgotten.
 """
 
 from __future__ import annotations
 
 from kobot.controller.jit import jitable
 
+from .avoidance import front_obstacle_m
 from .encounter import wait_alone
 from .geometry import into_frame, out_of_frame
 from .goto import (
+    GOTO_HIT,
     GOTO_RUNNING,
+    aim_at_target,
     end_action,
     goto_progress,
     landmark_in_odometry,
@@ -27,20 +43,33 @@ from .goto import (
 from .layout import (
     CMD_OMEGA_RAD_S,
     CMD_V_M_S,
+    LBA_MAX_LANDMARKS,
     MODE_GOTO,
     NO_LANDMARK,
     OBS_LM_INDEX,
     OBS_ODO_X_M,
     OBS_ODO_Y_M,
+    OBS_WALL_HIT,
+    PARAM_HIT_RANGE_M,
+    PARAM_LBA_DRIVE_STRAIGHT,
+    PARAM_LBA_FORGET_AFTER_HITS,
+    PARAM_LBA_VECTOR_PER_LANDMARK,
+    PARAM_U_MAX_M_S,
     PARAM_WAIT_ON_ARRIVAL,
     RAND_ANGLE,
     RAND_DECIDE,
     STATE_LAST_LM,
     STATE_LBA_ACROSS_M,
     STATE_LBA_ALONG_M,
+    STATE_LBA_HITS,
+    STATE_LBA_KNOWN,
     STATE_LBA_LM,
+    STATE_LBA_VEC_ACROSS_M,
+    STATE_LBA_VEC_ALONG_M,
+    STATE_LBA_WANTS_VECTOR,
     STATE_MODE,
     STATE_ON_CUE_PREV,
+    STATE_RESUME_GOTO,
     STATE_SEEN_LM,
     STATE_SEEN_LM_NORMAL_RAD,
     STATE_SEEN_LM_X_M,
@@ -59,61 +88,156 @@ def remember_landmark(state, obs):
 
 
 @jitable
+def cue_in_landmark_frame(state, obs):
+    """(along, across): the robot's position relative to the last landmark seen, in its frame."""
+    return into_frame(obs[OBS_ODO_X_M] - state[STATE_SEEN_LM_X_M],
+                      obs[OBS_ODO_Y_M] - state[STATE_SEEN_LM_Y_M],
+                      state[STATE_SEEN_LM_NORMAL_RAD])
+
+
+@jitable
 def remember_cue(state, obs):
     """Store the robot's position relative to the last landmark seen, in that landmark's frame."""
-    along, across = into_frame(obs[OBS_ODO_X_M] - state[STATE_SEEN_LM_X_M],
-                               obs[OBS_ODO_Y_M] - state[STATE_SEEN_LM_Y_M],
-                               state[STATE_SEEN_LM_NORMAL_RAD])
+    along, across = cue_in_landmark_frame(state, obs)
     state[STATE_LBA_LM] = state[STATE_SEEN_LM]
     state[STATE_LBA_ALONG_M] = along
     state[STATE_LBA_ACROSS_M] = across
 
 
 @jitable
-def remembered_cue_target(state):
-    """The remembered cue spot, from the landmark's latest sighting, in the odometry frame."""
-    dx, dy = out_of_frame(state[STATE_LBA_ALONG_M], state[STATE_LBA_ACROSS_M],
-                          state[STATE_SEEN_LM_NORMAL_RAD])
+def remembered_cue_target(state, along_m, across_m):
+    """The spot (along, across) of the landmark's latest sighting, in the odometry frame."""
+    dx, dy = out_of_frame(along_m, across_m, state[STATE_SEEN_LM_NORMAL_RAD])
     return state[STATE_SEEN_LM_X_M] + dx, state[STATE_SEEN_LM_Y_M] + dy
 
 
 @jitable
-def lba_observe(state, obs, params, rand, cue):
-    """Every step, before encounters: track the landmark in view and remember cue entries.
+def has_vector(state, lm):
+    """lba_vector_per_landmark: True when landmark lm has a vector."""
+    return 0 <= lm < LBA_MAX_LANDMARKS and state[STATE_LBA_KNOWN + lm] != 0.0
 
-    A return that enters the cue is over; with PARAM_WAIT_ON_ARRIVAL the robot waits there.
+
+@jitable
+def count_return_hit(state, params):
+    """A return ended in a hit: one more for the last landmark seen; forget its memory at the
+    limit (lba_forget_after_hits, 0: never)."""
+    limit = params[PARAM_LBA_FORGET_AFTER_HITS]
+    lm = int(state[STATE_SEEN_LM])
+    if limit <= 0.0 or lm < 0 or lm >= LBA_MAX_LANDMARKS:
+        return
+    state[STATE_LBA_HITS + lm] += 1.0
+    if state[STATE_LBA_HITS + lm] >= limit:
+        state[STATE_LBA_KNOWN + lm] = 0.0
+        if int(state[STATE_LBA_LM]) == lm:
+            state[STATE_LBA_LM] = NO_LANDMARK
+
+
+@jitable
+def straight_return_hit(state, obs, params):
+    """A straight return (lba_drive_straight) is running, or suspended by a wait, and hits: the
+    world's wall reflection, or an obstacle within the hit range ahead."""
+    if int(state[STATE_MODE]) != MODE_GOTO and state[STATE_RESUME_GOTO] == 0.0:
+        return False
+    if obs[OBS_WALL_HIT] != 0.0:
+        return True
+    hit_range = params[PARAM_HIT_RANGE_M]
+    return hit_range > 0.0 and front_obstacle_m(obs) <= hit_range
+
+
+@jitable
+def lba_observe(state, obs, params, rand, cue):
+    """Every step, before encounters: track the landmark in view and remember cue entries (one
+    memory) or which landmarks want a vector (one per landmark); end a straight return that hit.
+
+    A return that enters the cue is over, unless it drives straight; with PARAM_WAIT_ON_ARRIVAL
+    the robot waits there.
     """
     lm = int(obs[OBS_LM_INDEX])
+    per_landmark = params[PARAM_LBA_VECTOR_PER_LANDMARK] != 0.0
+    straight = params[PARAM_LBA_DRIVE_STRAIGHT] != 0.0
     if lm != NO_LANDMARK:
         remember_landmark(state, obs)
+        if per_landmark and not has_vector(state, lm):
+            state[STATE_LBA_WANTS_VECTOR] = 1.0
     else:
         state[STATE_LAST_LM] = NO_LANDMARK
+    if straight and straight_return_hit(state, obs, params):
+        count_return_hit(state, params)
+        state[STATE_RESUME_GOTO] = 0.0
+        if int(state[STATE_MODE]) == MODE_GOTO:
+            end_action(state, obs, True)
+    if per_landmark:
+        return
     if cue and state[STATE_ON_CUE_PREV] == 0.0 and state[STATE_SEEN_LM] != NO_LANDMARK:
         remember_cue(state, obs)
-        if int(state[STATE_MODE]) == MODE_GOTO:
+        if int(state[STATE_MODE]) == MODE_GOTO and not straight:
             end_action(state, obs, True)  # the return found the cue: done
             if params[PARAM_WAIT_ON_ARRIVAL] != 0.0:
                 wait_alone(state, obs, params, rand[RAND_ANGLE])
 
 
 @jitable
+def lba_met_robot(state, obs, params, cue):
+    """A robot was met this step. lba_vector_per_landmark: a robot that wants a vector, on the
+    cue with no landmark in view, learns it for the last landmark seen."""
+    if (
+        params[PARAM_LBA_VECTOR_PER_LANDMARK] == 0.0
+        or state[STATE_LBA_WANTS_VECTOR] == 0.0
+        or not cue
+        or int(obs[OBS_LM_INDEX]) != NO_LANDMARK
+    ):
+        return
+    lm = int(state[STATE_SEEN_LM])
+    if lm < 0 or lm >= LBA_MAX_LANDMARKS:
+        return
+    state[STATE_LBA_WANTS_VECTOR] = 0.0
+    along, across = cue_in_landmark_frame(state, obs)
+    state[STATE_LBA_KNOWN + lm] = 1.0
+    state[STATE_LBA_VEC_ALONG_M + lm] = along
+    state[STATE_LBA_VEC_ACROSS_M + lm] = across
+
+
+@jitable
+def return_target(state, obs, params, cue):
+    """(start, x, y): whether a return starts now, and the odometric spot it heads for."""
+    lm = int(obs[OBS_LM_INDEX])
+    if lm == NO_LANDMARK:
+        return False, 0.0, 0.0
+    if params[PARAM_LBA_VECTOR_PER_LANDMARK] != 0.0:
+        if not has_vector(state, lm):
+            return False, 0.0, 0.0
+        tx, ty = remembered_cue_target(state, state[STATE_LBA_VEC_ALONG_M + lm],
+                                       state[STATE_LBA_VEC_ACROSS_M + lm])
+        return True, tx, ty
+    if cue or lm != int(state[STATE_LBA_LM]) or lm == int(state[STATE_LAST_LM]):
+        return False, 0.0, 0.0
+    state[STATE_LAST_LM] = lm
+    tx, ty = remembered_cue_target(state, state[STATE_LBA_ALONG_M], state[STATE_LBA_ACROSS_M])
+    return True, tx, ty
+
+
+@jitable
 def lba_free_step(state, obs, params, rand, cmd, cue):
     """The LBA step of a robot free of encounters: return to the cue, or start a return, or walk."""
+    straight = params[PARAM_LBA_DRIVE_STRAIGHT] != 0.0
     if int(state[STATE_MODE]) == MODE_GOTO:
-        if goto_progress(state, obs, params, cmd) == GOTO_RUNNING:
+        if straight:  # straight on until a meeting or a hit (lba_observe) ends it
+            cmd[CMD_V_M_S] = params[PARAM_U_MAX_M_S]
+            cmd[CMD_OMEGA_RAD_S] = 0.0
             return
+        outcome = goto_progress(state, obs, params, cmd)
+        if outcome == GOTO_RUNNING:
+            return
+        if outcome == GOTO_HIT:
+            count_return_hit(state, params)
         end_action(state, obs, True)
-    lm = int(obs[OBS_LM_INDEX])
-    if (
-        lm != NO_LANDMARK
-        and not cue
-        and lm == int(state[STATE_LBA_LM])
-        and lm != int(state[STATE_LAST_LM])
-    ):
-        state[STATE_LAST_LM] = lm
-        tx, ty = remembered_cue_target(state)
+    start, tx, ty = return_target(state, obs, params, cue)
+    if start:
         start_goto(state, tx, ty, obs, params)
-        cmd[CMD_V_M_S], cmd[CMD_OMEGA_RAD_S] = start_steering(state, obs, params)
+        if straight:
+            cmd[CMD_V_M_S], cmd[CMD_OMEGA_RAD_S] = aim_at_target(state, obs, params)
+        else:
+            cmd[CMD_V_M_S], cmd[CMD_OMEGA_RAD_S] = start_steering(state, obs, params)
     else:
         cmd[CMD_V_M_S], cmd[CMD_OMEGA_RAD_S] = walk_step(
             state, obs, params, rand[RAND_DECIDE], rand[RAND_ANGLE]

@@ -16,6 +16,7 @@ from .params import (  # noqa: F401  (re-exported: the step functions read them 
     EPS_CYCLIC,
     EPS_DECAY,
     EPS_VDBE,
+    LBA_MAX_LANDMARKS,
     Q_FIRST_FROM_ZERO,
     Q_FIRST_TAKE_REWARD,
     SHARE_CUE_MAX_ALL,
@@ -115,7 +116,17 @@ STATE_ON_CUE_PREV = 23  # 1 when the previous step was on the cue
 STATE_EPSILON = 24  # epsilon used at the last action choice (for logs)
 STATE_RESUME_GOTO = 25  # 1: a wait interrupted the running action, which goes on after it (aim once)
 STATE_VDBE_EPS = 26  # + row, row < VDBE_MAX_STATES: VDBE's epsilon of each state
-STATE_SIZE = STATE_VDBE_EPS + VDBE_MAX_STATES
+# LBA with lba_vector_per_landmark (one vector per landmark k < LBA_MAX_LANDMARKS):
+STATE_LBA_WANTS_VECTOR = STATE_VDBE_EPS + VDBE_MAX_STATES  # 1: saw a landmark with no vector
+STATE_LBA_KNOWN = STATE_LBA_WANTS_VECTOR + 1  # + k: 1 when landmark k has a vector
+STATE_LBA_VEC_ALONG_M = STATE_LBA_KNOWN + LBA_MAX_LANDMARKS  # + k: the cue spot along k's normal
+STATE_LBA_VEC_ACROSS_M = STATE_LBA_VEC_ALONG_M + LBA_MAX_LANDMARKS  # + k: ... across it (CCW +)
+STATE_LBA_HITS = STATE_LBA_VEC_ACROSS_M + LBA_MAX_LANDMARKS  # + k: returns from k that hit (LBA)
+# meet-average's epsilon rule: the smaller epsilon taken at a meeting, nan none, and the schedule's
+# count (nu) when it was taken
+STATE_EPS_SHARED = STATE_LBA_HITS + LBA_MAX_LANDMARKS
+STATE_EPS_SHARED_AT = STATE_EPS_SHARED + 1
+STATE_SIZE = STATE_EPS_SHARED_AT + 1
 
 # ---------------------------------------------------------------------------------------------
 # Parameter array (built by kobot.controller.behaviours.params.BehaviourParams.to_array()). The

@@ -46,6 +46,8 @@ SHARING_RULE_NAMES = {"pair-max-at-wait": SHARE_PAIR_MAX_AT_WAIT, "cue-max-all":
                       "meet-average": SHARE_MEET_AVERAGE}
 #: the most Q-table rows (landmarks + 1) VDBE keeps an epsilon for (in the behaviour state)
 VDBE_MAX_STATES = 16
+#: the most landmarks LBA keeps a vector for with lba_vector_per_landmark (in the behaviour state)
+LBA_MAX_LANDMARKS = 16
 WAIT_FORMULA_NAMES = {"linear": WAIT_FORMULA_LINEAR, "quadratic": WAIT_FORMULA_QUADRATIC}
 Q_FIRST_NAMES = {"zero": Q_FIRST_FROM_ZERO, "reward": Q_FIRST_TAKE_REWARD}
 AVOID_FORCE_NAMES = ("quadratic", "linear")
@@ -130,6 +132,9 @@ BOUNDS = {
     "goto_aim_once": (0.0, 1.0, "a switch"),
     "act_on_any_landmark": (0.0, 1.0, "a switch"),
     "vdbe_sigma": (0.0, 1e6, "a Q-value difference scale (values are -1..255)"),
+    "lba_vector_per_landmark": (0.0, 1.0, "a switch"),
+    "lba_drive_straight": (0.0, 1.0, "a switch"),
+    "lba_forget_after_hits": (0.0, 1e6, "a count of hits (0: never forget)"),
 }
 #: tighter bounds where a parameter is a fact of the Kobot-T (`kobot run`, its configs, `kobot
 #: swarm set`): what the tracks can do (protocol/robot.toml)
@@ -289,6 +294,20 @@ class BehaviourParams:
     #: smaller epsilon)
     sharing_rule: str = packed("pair-max-at-wait",
                                encode=lambda p: SHARING_RULE_NAMES[p.sharing_rule])
+    #: 1: LBA keeps one cue vector per landmark: seeing a landmark that has none makes the robot
+    #: want one, learnt (the robot's position relative to the last landmark seen) when it meets a
+    #: robot on the cue with no landmark in view (03d9b2e H:656-696, b61e1d7 H:505-545); 0: one
+    #: memory, refreshed at every cue entry
+    lba_vector_per_landmark: float = packed(
+        0.0, encode=lambda p: 1.0 if p.lba_vector_per_landmark else 0.0)
+    #: 1: an LBA return heads once for the landmark + its vector and drives straight on, with no
+    #: arrival: the cue does not end it, a meeting or a hit does (03d9b2e H:665-677, H:419-434,
+    #: H:488-490); 0: drive to the spot by odometry, the return ending on the cue
+    lba_drive_straight: float = packed(0.0, encode=lambda p: 1.0 if p.lba_drive_straight else 0.0)
+    #: > 0: a landmark's LBA memory is forgotten once the returns from it have hit a wall this many
+    #: times in all (the count is never reset: the simulator's Etol = 4, 03d9b2e H:140,
+    #: H:488-494); 0: never forgotten
+    lba_forget_after_hits: float = 0.0
 
     def __post_init__(self):
         # Values from TOML or a caller may be ints or strings: coerce each field to its kind
@@ -400,6 +419,12 @@ class BehaviourParams:
             need(self.n_landmarks + 1 <= VDBE_MAX_STATES,
                  f"n_landmarks must be at most {VDBE_MAX_STATES - 1} with epsilon_schedule vdbe "
                  f"(one epsilon per state), got {self.n_landmarks}")
+        if self.lba_vector_per_landmark:
+            need(self.n_landmarks <= LBA_MAX_LANDMARKS,
+                 f"n_landmarks must be at most {LBA_MAX_LANDMARKS} with lba_vector_per_landmark "
+                 f"(one vector per landmark), got {self.n_landmarks}")
+        need(float(self.lba_forget_after_hits).is_integer(),
+             f"lba_forget_after_hits must be a whole count, got {self.lba_forget_after_hits}")
         need(self.q_first_update in Q_FIRST_NAMES,
              f"q_first_update must be one of {', '.join(Q_FIRST_NAMES)}, got {self.q_first_update!r}")
         if self.wait_const is not None:

@@ -22,6 +22,7 @@ from .layout import (
     OBS_SIZE,
     STATE_ACTION,
     STATE_ACTION_ROW,
+    STATE_EPS_SHARED,
     STATE_IGNORE_ROBOTS_UNTIL_S,
     STATE_LAST_LM,
     STATE_LAST_REWARD,
@@ -48,6 +49,7 @@ def new_state():
     state[STATE_LAST_REWARD] = math.nan
     state[STATE_SEEN_LM] = NO_LANDMARK
     state[STATE_LBA_LM] = NO_LANDMARK
+    state[STATE_EPS_SHARED] = math.nan  # no smaller epsilon taken at a meeting (meet-average)
     for k in range(VDBE_MAX_STATES):
         state[STATE_VDBE_EPS + k] = 1.0  # VDBE starts exploring everywhere (the simulator's epsilon 1)
     return state
