@@ -423,8 +423,6 @@ class BehaviourParams:
             need(self.n_landmarks <= LBA_MAX_LANDMARKS,
                  f"n_landmarks must be at most {LBA_MAX_LANDMARKS} with lba_vector_per_landmark "
                  f"(one vector per landmark), got {self.n_landmarks}")
-        need(float(self.lba_forget_after_hits).is_integer(),
-             f"lba_forget_after_hits must be a whole count, got {self.lba_forget_after_hits}")
         need(self.q_first_update in Q_FIRST_NAMES,
              f"q_first_update must be one of {', '.join(Q_FIRST_NAMES)}, got {self.q_first_update!r}")
         if self.wait_const is not None:
