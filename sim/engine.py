@@ -27,6 +27,7 @@ from kobot.controller.behaviours.epsilon import keep_smaller_epsilon
 from kobot.controller.behaviours.layout import (
     ALGO_NAMES,
     ALGO_SHARES,
+    CMD_AIMED,
     CMD_OMEGA_RAD_S,
     CMD_PARTNER_ID,
     CMD_SHARE,
@@ -64,7 +65,7 @@ from kobot.controller.behaviours.srla import may_merge
 from kobot.controller.behaviours.state import new_state
 from kobot.controller.jit import hot_jitable, jitable
 from kobot.world import engine as W
-from kobot.world.config import WorldConfig
+from kobot.world.config import P_UNWRAPPED_AIM_HEADINGS, WorldConfig
 
 # the float arrays one chunk of random draws may take, so 1000 trials x 20 robots stay small
 _CHUNK_FLOATS = 4_000_000
@@ -315,6 +316,7 @@ def run_steps(algo, wparams, bparams, world, sense, obs, state, q, cmd, v_left, 
     n_steps = rand.shape[1]
     n_trials = world.shape[0]
     n = world.shape[2]
+    aims_seen = wparams[P_UNWRAPPED_AIM_HEADINGS] != 0.0  # the world reads CMD_AIMED
     # Trials never interact, so each runs all its steps before the next starts: one trial's
     # arrays stay in the cache for the whole chunk.
     for t in range(n_trials):
@@ -333,6 +335,8 @@ def run_steps(algo, wparams, bparams, world, sense, obs, state, q, cmd, v_left, 
                 vl, vr = W.tracks_from_unicycle(wparams, c[CMD_V_M_S], c[CMD_OMEGA_RAD_S])
                 v_left[t, i] = vl
                 v_right[t, i] = vr
+                if aims_seen:
+                    st[i, W.S_AIMED] = c[CMD_AIMED]
             sent_back[t] += W.step_trial(wparams, wt, v_left[t], v_right[t], dt_s, ntr, st)
             if ALGO_SHARES[algo]:
                 merges[t] += share(bparams, q[t], cmd[t], state[t])

@@ -137,6 +137,14 @@ class WorldConfig:
     #: given a uniformly random heading in the half-plane away from that wall (H:320-338, 30 px =
     #: 0.1171875 m) and learns it through its sensor record (S_WALL_HIT); 0: off
     wall_reflect_distance_m: float = 0.0
+    #: True (with wall_reflect_distance_m): a robot whose heading was last set by an aim (the
+    #: behaviour's CMD_AIMED, an LBA return) at an angle the simulator leaves outside [0, 360] deg
+    #: is never turned away from a wall: it slides along it until a meeting turns it. The
+    #: simulator's LBA sets the heading to atan2 in (-180, 180] deg without wrapping it (03d9b2e
+    #: H:668-672, b61e1d7 H:517-521; RL wraps its own, H:864 at 03d9b2e), and its wall test only
+    #: matches headings in [0, 360] (03d9b2e H:463-466, b61e1d7 H:326-329): negative is a heading
+    #: with a component towards x = 0 (the simulator's sin(rotation) < 0)
+    unwrapped_aim_headings: bool = False
     #: > 0: initial positions drawn without replacement from a grid of this spacing (H:165-177,
     #: 84 px = 0.328125 m), headings from start_grid_headings values evenly spaced over [0, 360]
     #: deg inclusive; 0: uniform random contact-free poses

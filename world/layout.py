@@ -72,7 +72,8 @@ S_SIZE = 31
 # of S_SIZE_MECH columns (the batch simulator's), written only when the mechanic is on.
 S_BLOCKED = S_SIZE   # 1 when this step's move was not made (blocked_move_distance_m)
 S_WALL_HIT = S_SIZE + 1  # 1 when the robot was turned away from a wall (wall_reflect_distance_m)
-S_SIZE_MECH = S_SIZE + 2
+S_AIMED = S_SIZE + 2  # input: 1 while the robot's heading was last set by an aim (unwrapped_aim_headings)
+S_SIZE_MECH = S_SIZE + 3
 
 RNB_NONE = 0
 RNB_OBSTACLE = 1

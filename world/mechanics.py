@@ -15,7 +15,10 @@ docs/design/fidelity.md says where each profile uses them):
   random heading in the half-plane away from that wall; the walls are checked in the
   simulator's order (x = w, x = 0, y = h, y = 0), each against the heading before the step's
   reflections, and the last one that applies wins. The sensor record says so (``S_WALL_HIT``):
-  the behaviour ends an action there with r = -1 (H:339-341).
+  the behaviour ends an action there with r = -1 (H:339-341). With ``unwrapped_aim_headings``
+  a robot whose heading was last set by an aim towards x = 0 (its behaviour says so, CMD_AIMED ->
+  ``S_AIMED``) is never reflected: the simulator's LBA leaves that heading negative and its wall
+  test matches only [0, 360] deg.
 
 Nothing here draws random numbers: the reflection takes its uniform from the world's noise array
 (``NZ_REFLECT``), drawn by the caller from the trial's seed.
@@ -31,11 +34,13 @@ from kobot.world.config import (
     P_ARENA_H_M,
     P_ARENA_W_M,
     P_BLOCKED_MOVE_DISTANCE_M,
+    P_UNWRAPPED_AIM_HEADINGS,
     P_WALL_REFLECT_DISTANCE_M,
 )
 from kobot.world.layout import (
     NZ_REFLECT,
     PI,
+    S_AIMED,
     S_BLOCKED,
     S_WALL_HIT,
     W_COS_THETA,
@@ -96,16 +101,21 @@ def _set_heading(wt, i, theta):
 @jitable
 def reflect_at_walls(params, wt, nt, st):
     """Turn every robot near a wall and heading at it to a random heading away from it
-    (uniform over the half-plane, from nt[i, NZ_REFLECT]); S_WALL_HIT says which."""
+    (uniform over the half-plane, from nt[i, NZ_REFLECT]); S_WALL_HIT says which. With
+    unwrapped_aim_headings, a robot aimed (S_AIMED) towards x = 0 is left alone."""
     n = wt.shape[1]
     d = params[P_WALL_REFLECT_DISTANCE_M]
     w = params[P_ARENA_W_M]
     h = params[P_ARENA_H_M]
+    unwrapped = params[P_UNWRAPPED_AIM_HEADINGS] != 0.0
     for i in range(n):
         x = wt[W_X, i]
         y = wt[W_Y, i]
         c = wt[W_COS_THETA, i]
         s = wt[W_SIN_THETA, i]
+        if unwrapped and st[i, S_AIMED] != 0.0 and c < 0.0:
+            st[i, S_WALL_HIT] = 0.0  # the simulator's heading is negative: no wall matches it
+            continue
         spread = (nt[i, NZ_REFLECT] - 0.5) * PI
         hit = False
         new = 0.0

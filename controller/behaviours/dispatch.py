@@ -23,7 +23,7 @@ from .encounter import (
     wait_blocked,
 )
 from .goto import end_action
-from .landmark_memory import lba_free_step, lba_met_robot, lba_observe
+from .landmark_memory import lba_free_step, lba_met_robot, lba_observe, lba_report_aim
 from .layout import (
     ALGO_BEECLUST,
     ALGO_LBA,
@@ -96,6 +96,8 @@ def behaviour_step(algo_code, state, q, params, obs, rand, cmd):
         learning_free_step(state, q, params, obs, rand, cmd)
     if ALGO_SHARES[algo_code] and cue and int(params[PARAM_SHARING_RULE]) == SHARE_CUE_MAX_ALL:
         cmd[CMD_SHARE] = 1.0  # on the cue: in the pool of tables every robot on the cue maxes over
+    if algo_code == ALGO_LBA:
+        lba_report_aim(state, obs, cmd)
     state[STATE_ON_CUE_PREV] = 1.0 if cue else 0.0
 
 

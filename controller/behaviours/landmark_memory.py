@@ -41,6 +41,7 @@ from .goto import (
     start_steering,
 )
 from .layout import (
+    CMD_AIMED,
     CMD_OMEGA_RAD_S,
     CMD_V_M_S,
     LBA_MAX_LANDMARKS,
@@ -60,6 +61,7 @@ from .layout import (
     RAND_DECIDE,
     STATE_LAST_LM,
     STATE_LBA_ACROSS_M,
+    STATE_LBA_AIMED,
     STATE_LBA_ALONG_M,
     STATE_LBA_HITS,
     STATE_LBA_KNOWN,
@@ -76,6 +78,8 @@ from .layout import (
     STATE_SEEN_LM_Y_M,
 )
 from .walk import walk_step
+
+AIMED_NOW = 2.0  # STATE_LBA_AIMED on the step of the aim itself
 
 
 @jitable
@@ -236,9 +240,24 @@ def lba_free_step(state, obs, params, rand, cmd, cue):
         start_goto(state, tx, ty, obs, params)
         if straight:
             cmd[CMD_V_M_S], cmd[CMD_OMEGA_RAD_S] = aim_at_target(state, obs, params)
+            state[STATE_LBA_AIMED] = AIMED_NOW
         else:
             cmd[CMD_V_M_S], cmd[CMD_OMEGA_RAD_S] = start_steering(state, obs, params)
     else:
         cmd[CMD_V_M_S], cmd[CMD_OMEGA_RAD_S] = walk_step(
             state, obs, params, rand[RAND_DECIDE], rand[RAND_ANGLE]
         )
+
+
+@jitable
+def lba_report_aim(state, obs, cmd):
+    """After the step: CMD_AIMED = 1 while the heading is still the one a straight return aimed
+    at (any other turn, or the world's wall reflection, sets a heading of another kind). The
+    simulator leaves an aimed heading unwrapped, which its wall test does not match (the world's
+    unwrapped_aim_headings)."""
+    aimed = state[STATE_LBA_AIMED]
+    if aimed == AIMED_NOW:
+        state[STATE_LBA_AIMED] = 1.0
+    elif aimed != 0.0 and (cmd[CMD_OMEGA_RAD_S] != 0.0 or obs[OBS_WALL_HIT] != 0.0):
+        state[STATE_LBA_AIMED] = 0.0
+    cmd[CMD_AIMED] = state[STATE_LBA_AIMED]

@@ -65,7 +65,8 @@ CMD_OMEGA_RAD_S = 1  # turn rate, rad/s, CCW positive
 CMD_WAITING = 2  # 1 while waiting on the cue after a robot encounter
 CMD_PARTNER_ID = 3  # robot ID the robot is waiting with, NO_ROBOT otherwise
 CMD_SHARE = 4  # 1 on the step the behaviour wants a Q-table exchange with CMD_PARTNER_ID (SRLA)
-CMD_SIZE = 5
+CMD_AIMED = 5  # 1 while the heading was last set by aiming at a target (LBA's straight return)
+CMD_SIZE = 6
 
 # ---------------------------------------------------------------------------------------------
 # Random numbers: RAND_PER_STEP uniforms in [0, 1) drawn by the caller for each robot step.
@@ -129,7 +130,8 @@ STATE_LBA_VEC_ACROSS_M = STATE_LBA_VEC_ALONG_M + LBA_MAX_LANDMARKS  # + k: ... a
 STATE_LBA_HITS = STATE_LBA_VEC_ACROSS_M + LBA_MAX_LANDMARKS  # + k: returns from k that hit (LBA)
 # meet-average's epsilon rule: the smaller epsilon taken at a meeting, nan none, and the schedule's
 # count (nu) when it was taken
-STATE_EPS_SHARED = STATE_LBA_HITS + LBA_MAX_LANDMARKS
+STATE_LBA_AIMED = STATE_LBA_HITS + LBA_MAX_LANDMARKS  # 1: the heading was last set by a return's aim
+STATE_EPS_SHARED = STATE_LBA_AIMED + 1
 STATE_EPS_SHARED_AT = STATE_EPS_SHARED + 1
 STATE_SIZE = STATE_EPS_SHARED_AT + 1
 
