@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import os
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -106,6 +107,41 @@ def _compile_notice(what: str) -> None:
           flush=True)
 
 
+def _sim_cached() -> bool | None:
+    """Whether the batch simulator's compiled loop is in numba's cache (None: no numba here)."""
+    try:
+        from kobot.sim.engine import compiled_functions
+        from kobot.world.jit import is_cached
+    except ImportError:
+        return None
+    return all(is_cached(f) for f in compiled_functions())
+
+
+def _start_sim_compile() -> subprocess.Popen | None:
+    """With a cold cache, compile the batch simulator in another process while parts 1 and 2
+    run here (they use one core; the compile, ~35 s of CPU, takes the other): part 3 then loads
+    it. None when there is nothing to compile."""
+    if _sim_cached() is not False:
+        return None
+    print(f"  compiling the batch simulator in the background for part 3 (about "
+          f"{COMPILE_ABOUT_S['sim']} s of CPU, once)", flush=True)
+    return subprocess.Popen([sys.executable, "-c", "from kobot.sim.engine import warm_up; warm_up()"],
+                            env=dict(os.environ, KOBOT_JIT_ANNOUNCED="1"),
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+
+
+def _wait_for_sim_compile(proc: subprocess.Popen | None) -> None:
+    """Part 3 starts once the background compile is done; if it failed, part 3 compiles."""
+    if proc is None:
+        return
+    if proc.poll() is None:
+        print("  waiting for the batch simulator's compilation to finish", flush=True)
+    _out, err = proc.communicate()
+    if proc.returncode != 0:
+        last = (err or "").strip().splitlines()[-1:] or ["no message"]
+        print(f"  the background compilation failed ({last[0]}): compiling here", flush=True)
+
+
 def run(args) -> int:
     if not DEMO_FILE.is_file():  # an installed copy (a wheel) holds no experiments/
         print(f"kobot demo: {DEMO_FILE} is not here: the demo runs from a source checkout "
@@ -115,13 +151,21 @@ def run(args) -> int:
     # the demo says itself when it compiles (_compile_notice), not kobot.world.jit once more
     os.environ["KOBOT_JIT_ANNOUNCED"] = "1"
     print("1. protocol: identify the emulated boards through the board clients", flush=True)
-    _compile_notice("emulator")
-    _protocol()
-    print(f"2. full stack: 4 controllers drive 4 emulated robots with SRLA for {args.full_stack_s:g} "
-          "virtual s (1.4 x 2.8 m, cue radius 0.3 m)")
-    _full_stack(args.full_stack_s)
-    print("3. batch simulator: BEECLUST vs RLA vs SRLA, 4 robots, 1.4 x 2.8 m (experiments/demo.toml)",
-          flush=True)
+    compiling = _start_sim_compile()
+    try:
+        _compile_notice("emulator")
+        _protocol()
+        print(f"2. full stack: 4 controllers drive 4 emulated robots with SRLA for "
+              f"{args.full_stack_s:g} virtual s (1.4 x 2.8 m, cue radius 0.3 m)")
+        _full_stack(args.full_stack_s)
+        print("3. batch simulator: BEECLUST vs RLA vs SRLA, 4 robots, 1.4 x 2.8 m "
+              "(experiments/demo.toml)", flush=True)
+        _wait_for_sim_compile(compiling)
+        compiling = None
+    finally:
+        if compiling is not None and compiling.poll() is None:  # interrupted: not left behind
+            compiling.kill()
+            compiling.wait()
     _compile_notice("sim")
     _batch(args.out, args.sim_duration_s, args.workers)
     return 0

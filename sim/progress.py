@@ -6,6 +6,10 @@ from __future__ import annotations
 import sys
 import time
 
+#: no estimate before this much is done: a first report after one step of thousands (the
+#: workers' start included) once gave "~3701 min left" for a run that took 80 s
+MIN_FRACTION_FOR_ESTIMATE = 0.02
+
 
 class ProgressBar:
     def __init__(self, total: float, label: str = "", stream=None, enabled: bool = True,
@@ -51,7 +55,7 @@ class ProgressBar:
         frac = self.done / self.total
         if frac >= 1.0:
             return "done"
-        if frac <= 0:
+        if frac < MIN_FRACTION_FOR_ESTIMATE:  # the pace of the first few steps says little
             return "time left unknown"
         elapsed = now - self.t0
         left = elapsed / frac - elapsed

@@ -21,3 +21,39 @@ def test_the_demo_runs_end_to_end_and_prints_its_three_parts(tmp_path):
     for algo in ("SRLA", "RLA", "BEECLUST"):                    # the batch comparison's table
         assert f" {algo} " in text
     assert (tmp_path / "demo" / "report.md").is_file()
+
+
+def test_a_cold_cache_compiles_the_batch_simulator_beside_parts_1_and_2(monkeypatch, capsys):
+    """With nothing cached, the simulator's compile starts at once in another process (parts 1
+    and 2 keep one core busy, it takes the other) and part 3 waits for it; a failed one says so
+    and part 3 compiles itself."""
+    import subprocess
+
+    from kobot.cli import demo
+
+    started = []
+
+    class Compile:
+        def __init__(self, argv, **kw):
+            started.append((argv, kw["env"].get("KOBOT_JIT_ANNOUNCED")))
+            self.returncode = None
+
+        def poll(self):
+            return self.returncode
+
+        def communicate(self):
+            self.returncode = 1
+            return "", "Traceback ...\nMemoryError: out of memory\n"
+
+    monkeypatch.setattr(demo, "_sim_cached", lambda: False)
+    monkeypatch.setattr(subprocess, "Popen", Compile)
+    proc = demo._start_sim_compile()
+    ((argv, announced),) = started
+    assert "warm_up()" in argv[-1] and announced == "1"
+    demo._wait_for_sim_compile(proc)
+    out = capsys.readouterr().out
+    assert "compiling the batch simulator in the background" in out
+    assert "waiting for the batch simulator's compilation" in out
+    assert "background compilation failed (MemoryError: out of memory): compiling here" in out
+    monkeypatch.setattr(demo, "_sim_cached", lambda: True)
+    assert demo._start_sim_compile() is None

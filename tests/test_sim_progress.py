@@ -31,3 +31,12 @@ def test_a_long_wait_is_said_in_minutes():
     bar.t0 = 0.0
     bar.done = 10
     assert bar.time_left(now=60.0) == "~9 min left"
+
+
+def test_no_estimate_from_the_first_sliver_of_work():
+    bar = progress.ProgressBar(100_000, enabled=False)
+    bar.t0 = 0.0
+    bar.done = 10   # the first report: mostly the workers' start
+    assert bar.time_left(now=8.0) == "time left unknown"
+    bar.done = 10_000
+    assert bar.time_left(now=10.0) == "~90 s left"
