@@ -8,6 +8,9 @@
 3. ``full_stack_20x300_realtime_factor``: the same with 20 robots for 300 virtual seconds.
 4. ``demo_s``: the wall-clock time of ``kobot demo`` from an installed checkout (the install,
    which a fresh clone's ``make demo`` adds, is not in it); only from a source checkout.
+   ``demo_first_output_s``: how long its first line took. With ``--cold-demo`` also
+   ``demo_cold_cache_s`` (and its first output, CPU): the same from empty numba and boards
+   caches (temporary folders), what a fresh clone's first run compiles.
 
 Each command runs as its own process, as a user runs it. Beside each wall-clock figure is the
 same figure over the process's CPU time (user + system, children included), which depends far
@@ -36,6 +39,9 @@ def register(sub) -> None:
     a.add_argument("--json", action="store_true", help="print one JSON object")
     a.add_argument("--no-demo", action="store_true",
                    help="leave out the demo's time (the longest of the four)")
+    a.add_argument("--cold-demo", action="store_true",
+                   help="also time the demo from empty numba and boards caches (a fresh "
+                        "clone's first run: it compiles the emulated world and the simulator)")
     a.add_argument("--workers", type=int, default=2,
                    help="worker processes of the simulator figure (default 2)")
     a.set_defaults(func=run)
@@ -55,6 +61,28 @@ def _timed_command(argv: list[str], cwd: Path | None = None) -> tuple[float, flo
     return wall_s, cpu_s, out.stdout
 
 
+def _timed_lines(argv: list[str], cwd: Path | None = None,
+                 env: dict | None = None) -> tuple[float, float, float | None]:
+    """Run ``argv``: wall-clock seconds, CPU seconds (children included) and the seconds until
+    its first line of output (None without any)."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    first_s = None
+    with subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                          cwd=cwd, env=env) as proc:
+        for _line in proc.stdout:
+            if first_s is None:
+                first_s = time.perf_counter() - t0
+        err = proc.stderr.read()
+    wall_s = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if proc.returncode != 0:
+        tail = err.strip().splitlines()[-1:] or ["(no output)"]
+        raise RuntimeError(f"{' '.join(argv[2:])} exited with {proc.returncode}: {tail[0]}")
+    cpu_s = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return wall_s, cpu_s, first_s
+
+
 def _kobot(*args: str) -> list[str]:
     return [sys.executable, "-m", "kobot.cli.main", *args]
 
@@ -70,15 +98,22 @@ def full_stack(n_robots: int, duration_s: float) -> dict:
             "cycles_ok": result["cycles_ok"], "nas_final": result["nas_final"]}
 
 
-def demo() -> dict | None:
+def demo(cold: bool = False) -> dict | None:
+    """``kobot demo``'s times; ``cold``: from empty numba and boards caches (temporary)."""
     from kobot.cli.demo import DEMO_FILE
 
     if not DEMO_FILE.is_file():
         return None
     with tempfile.TemporaryDirectory(prefix="kobot-bench-demo-") as out:
-        wall_s, cpu_s, _ = _timed_command(_kobot("demo", "--out", out),
-                                          cwd=DEMO_FILE.parent.parent)
-    return {"wall_s": round(wall_s, 1), "cpu_s": round(cpu_s, 1)}
+        env = None
+        if cold:
+            env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+            env.update(KOBOT_JIT_CACHE_DIR=str(Path(out) / "jit"),
+                       KOBOT_CACHE_DIR=str(Path(out) / "boards"))
+        wall_s, cpu_s, first_s = _timed_lines(_kobot("demo", "--out", str(Path(out) / "demo")),
+                                              cwd=DEMO_FILE.parent.parent, env=env)
+    return {"wall_s": round(wall_s, 1), "cpu_s": round(cpu_s, 1),
+            "first_output_s": None if first_s is None else round(first_s, 2)}
 
 
 def _machine() -> dict:
@@ -111,7 +146,7 @@ def _versions() -> dict:
     return versions
 
 
-def record(with_demo: bool = True, workers: int = 2) -> dict:
+def record(with_demo: bool = True, workers: int = 2, cold_demo: bool = False) -> dict:
     from kobot.sim.bench import measure
 
     rec = {"machine": _machine(), "versions": _versions(),
@@ -129,6 +164,12 @@ def record(with_demo: bool = True, workers: int = 2) -> dict:
     d = demo() if with_demo else None
     rec["demo_s"] = None if d is None else d["wall_s"]
     rec["demo_cpu_s"] = None if d is None else d["cpu_s"]
+    rec["demo_first_output_s"] = None if d is None else d["first_output_s"]
+    if cold_demo:
+        c = demo(cold=True)
+        rec["demo_cold_cache_s"] = None if c is None else c["wall_s"]
+        rec["demo_cold_cache_cpu_s"] = None if c is None else c["cpu_s"]
+        rec["demo_cold_cache_first_output_s"] = None if c is None else c["first_output_s"]
     rec["load_average_after"] = [round(x, 2) for x in os.getloadavg()]
     return rec
 
@@ -154,7 +195,8 @@ def run(args) -> int:
         print("kobot bench all: --workers must be >= 1", file=sys.stderr)
         return 2
     try:
-        rec = record(with_demo=not args.no_demo, workers=args.workers)
+        rec = record(with_demo=not args.no_demo, workers=args.workers,
+                     cold_demo=args.cold_demo)
     except ImportError as exc:
         print(f"kobot bench all: needs the sim extra (pip install 'kobot[sim]'): {exc}",
               file=sys.stderr)

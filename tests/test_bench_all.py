@@ -36,3 +36,13 @@ def test_a_bad_worker_count_is_one_line_and_exit_status_2():
                          capture_output=True, text=True, check=False)
     assert out.returncode == 2
     assert out.stderr.strip() == "kobot bench all: --workers must be >= 1"
+
+
+def test_the_first_output_is_timed_apart_from_the_whole_run():
+    """The demo's "first output within 10 s" is the time to its first line, not to its end."""
+    code = "import time; print('first', flush=True); time.sleep(0.5); print('last')"
+    wall_s, cpu_s, first_s = bench_all._timed_lines([sys.executable, "-c", code])
+    assert first_s is not None and cpu_s > 0
+    assert wall_s - first_s >= 0.45  # the half second between the two lines is not in it
+    with pytest.raises(RuntimeError, match="exited with 3"):
+        bench_all._timed_lines([sys.executable, "-c", "import sys; sys.exit(3)"])
