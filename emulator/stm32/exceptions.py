@@ -57,6 +57,11 @@ class ExceptionModel:
         self._rb_return = {sp: _RegBatch(uch, (*_REG_FRAME, sp))
                            for sp in (A.UC_ARM_REG_MSP, A.UC_ARM_REG_PSP)}
         self._rb_xpsr_pc = _RegBatch(uch, (A.UC_ARM_REG_XPSR, A.UC_ARM_REG_PC))
+        # the MSP-only cases (no process stack: both images) in one call each
+        self._rb_dispatch_msp = _RegBatch(uch, (A.UC_ARM_REG_MSP, A.UC_ARM_REG_LR,
+                                                A.UC_ARM_REG_XPSR, A.UC_ARM_REG_PC))
+        self._rb_return_msp = _RegBatch(uch, (*_REG_FRAME, A.UC_ARM_REG_MSP, A.UC_ARM_REG_XPSR,
+                                              A.UC_ARM_REG_PC))
 
 
     def group_prio(self, exc: int) -> int:
@@ -162,18 +167,24 @@ class ExceptionModel:
             self.rw(A.UC_ARM_REG_CONTROL, control & ~2)  # handler mode runs on MSP
             exc_return = 0xFFFFFFFD
         else:
-            self.rw(A.UC_ARM_REG_MSP, frame_sp)
             exc_return = 0xFFFFFFF1 if self.ipsr else 0xFFFFFFF9
+            self._dispatch(exc, exc_return, msp=frame_sp)
+            return
         self._dispatch(exc, exc_return)
 
-    def _dispatch(self, exc: int, exc_return: int) -> None:
+    def _dispatch(self, exc: int, exc_return: int, msp: int | None = None) -> None:
         self.pending[exc] = 0
         self.active.append(exc)
         self.ipsr = exc
         if self.trace_exceptions:
             self.exception_log.append((self.t, exc))
-        # LR = EXC_RETURN; xPSR: the T bit, no flags, no IT state; PC = the vector
-        self._rb_dispatch.write((exc_return, 0x0100_0000 | exc, self._vector(exc) & ~1))
+        # LR = EXC_RETURN; xPSR: the T bit, no flags, no IT state; PC = the vector (MSP first,
+        # when the frame went on the main stack)
+        lr_xpsr_pc = (exc_return, 0x0100_0000 | exc, self._vector(exc) & ~1)
+        if msp is None:
+            self._rb_dispatch.write(lr_xpsr_pc)
+        else:
+            self._rb_dispatch_msp.write((msp, *lr_xpsr_pc))
         self._st.prev_kind = 0  # the PC was set from here: no branch of the code to refill
         # entry costs 12 cycles on the M3 (PM0056 2.3.7: latency)
         self._add_cycles(12)
@@ -203,15 +214,17 @@ class ExceptionModel:
             return
         xpsr = vals[7]
         sp += 32 + (4 if xpsr & (1 << 9) else 0)
-        self._rb_return[A.UC_ARM_REG_PSP if use_psp else A.UC_ARM_REG_MSP].write(
-            (*vals[:6], sp))
-        if use_psp:
-            self.rw(A.UC_ARM_REG_CONTROL, control | 2)
         self.ipsr = self.active[-1] if self.active else 0
         if to_thread and self.active:
             self.active.clear()  # malformed nesting: trust EXC_RETURN
             self.ipsr = 0
-        self._rb_xpsr_pc.write(((xpsr & ~0x3FF) | 0x0100_0000 | self.ipsr, vals[6] & ~1))
+        xpsr_pc = ((xpsr & ~0x3FF) | 0x0100_0000 | self.ipsr, vals[6] & ~1)
+        if use_psp:
+            self._rb_return[A.UC_ARM_REG_PSP].write((*vals[:6], sp))
+            self.rw(A.UC_ARM_REG_CONTROL, control | 2)
+            self._rb_xpsr_pc.write(xpsr_pc)
+        else:  # registers, MSP, xPSR and PC in the order of the three calls it replaces
+            self._rb_return_msp.write((*vals[:6], sp, *xpsr_pc))
         self._st.prev_kind = 0
         self._add_cycles(10)
 

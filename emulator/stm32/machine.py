@@ -257,10 +257,18 @@ class Machine(ExceptionModel, MmioBus):
         self._stop_flag = True
 
     def mem_read(self, addr: int, n: int) -> bytes:
-        return bytes(self.uc.mem_read(addr, n))
+        # the C API directly (the binding's wrapper copies twice): every exception return
+        buf = ctypes.create_string_buffer(n)
+        status = U.uclib.uc_mem_read(self.uc._uch, addr, buf, n)
+        if status:
+            raise UcError(status)
+        return buf.raw
 
     def mem_write(self, addr: int, data: bytes) -> None:
-        self.uc.mem_write(addr, bytes(data))
+        data = bytes(data)
+        status = U.uclib.uc_mem_write(self.uc._uch, addr, data, len(data))
+        if status:
+            raise UcError(status)
 
     def read_u32(self, addr: int) -> int:
         return struct.unpack("<I", self.mem_read(addr, 4))[0]
