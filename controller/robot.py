@@ -421,15 +421,17 @@ class RobotController(BoardHealth, LearningKeeper):
         self._last_counts = counts
 
     def _fill_rnb(self, tel) -> None:
+        # the eight sectors' three rows, each one slice of the observation
+        classes = [_RNB_CLASS.get(int(c), RNB_CLASS_NONE) for c in tel.sector_class]
         obs = self.obs
-        classes, ranges, ids = tel.sector_class, tel.range_m, tel.robot_id_seen
-        for k in range(N_RNB_SECTORS):
-            cls = _RNB_CLASS.get(int(classes[k]), RNB_CLASS_NONE)
-            obs[OBS_RNB_CLASS + k] = cls
-            # a robot heard beyond ranging reach has no range (register 0): far, never touching
-            obs[OBS_RNB_RANGE_M + k] = rnb_range_m(ranges[k]) if cls != RNB_CLASS_NONE else math.inf
-            rid = int(ids[k])
-            obs[OBS_RNB_ID + k] = rid if cls == RNB_CLASS_ROBOT and rid != _RNB_NO_ID else NO_ROBOT
+        obs[OBS_RNB_CLASS:OBS_RNB_CLASS + N_RNB_SECTORS] = classes
+        # a robot heard beyond ranging reach has no range (register 0): far, never touching
+        obs[OBS_RNB_RANGE_M:OBS_RNB_RANGE_M + N_RNB_SECTORS] = [
+            rnb_range_m(r) if cls != RNB_CLASS_NONE else math.inf
+            for r, cls in zip(tel.range_m, classes)]
+        obs[OBS_RNB_ID:OBS_RNB_ID + N_RNB_SECTORS] = [
+            rid if cls == RNB_CLASS_ROBOT and rid != _RNB_NO_ID else NO_ROBOT
+            for rid, cls in zip(map(int, tel.robot_id_seen), classes)]
 
     def _fill_landmark(self, sighting: Sighting | None) -> None:
         obs = self.obs
