@@ -16,6 +16,7 @@ from .params import (  # noqa: F401  (re-exported: the step functions read them 
     EPS_CYCLIC,
     EPS_DECAY,
     EPS_VDBE,
+    LBA_MAX_LANDMARKS,
     Q_FIRST_FROM_ZERO,
     Q_FIRST_TAKE_REWARD,
     SHARE_CUE_MAX_ALL,
@@ -64,7 +65,8 @@ CMD_OMEGA_RAD_S = 1  # turn rate, rad/s, CCW positive
 CMD_WAITING = 2  # 1 while waiting on the cue after a robot encounter
 CMD_PARTNER_ID = 3  # robot ID the robot is waiting with, NO_ROBOT otherwise
 CMD_SHARE = 4  # 1 on the step the behaviour wants a Q-table exchange with CMD_PARTNER_ID (SRLA)
-CMD_SIZE = 5
+CMD_AIMED = 5  # 1 while the heading was last set by aiming at a target (LBA's straight return)
+CMD_SIZE = 6
 
 # ---------------------------------------------------------------------------------------------
 # Random numbers: RAND_PER_STEP uniforms in [0, 1) drawn by the caller for each robot step.
@@ -120,7 +122,18 @@ STATE_PAIR_ID = 26  # NO_ROBOT when none
 STATE_PAIR_SINCE_S = 27
 STATE_PAIR_UNTIL_S = 28
 STATE_VDBE_EPS = 29  # + row, row < VDBE_MAX_STATES: VDBE's epsilon of each state
-STATE_SIZE = STATE_VDBE_EPS + VDBE_MAX_STATES
+# LBA with lba_vector_per_landmark (one vector per landmark k < LBA_MAX_LANDMARKS):
+STATE_LBA_WANTS_VECTOR = STATE_VDBE_EPS + VDBE_MAX_STATES  # 1: saw a landmark with no vector
+STATE_LBA_KNOWN = STATE_LBA_WANTS_VECTOR + 1  # + k: 1 when landmark k has a vector
+STATE_LBA_VEC_ALONG_M = STATE_LBA_KNOWN + LBA_MAX_LANDMARKS  # + k: the cue spot along k's normal
+STATE_LBA_VEC_ACROSS_M = STATE_LBA_VEC_ALONG_M + LBA_MAX_LANDMARKS  # + k: ... across it (CCW +)
+STATE_LBA_HITS = STATE_LBA_VEC_ACROSS_M + LBA_MAX_LANDMARKS  # + k: returns from k that hit (LBA)
+# meet-average's epsilon rule: the smaller epsilon taken at a meeting, nan none, and the schedule's
+# count (nu) when it was taken
+STATE_LBA_AIMED = STATE_LBA_HITS + LBA_MAX_LANDMARKS  # 1: the heading was last set by a return's aim
+STATE_EPS_SHARED = STATE_LBA_AIMED + 1
+STATE_EPS_SHARED_AT = STATE_EPS_SHARED + 1
+STATE_SIZE = STATE_EPS_SHARED_AT + 1
 
 # ---------------------------------------------------------------------------------------------
 # Parameter array (built by kobot.controller.behaviours.params.BehaviourParams.to_array()). The
