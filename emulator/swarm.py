@@ -36,6 +36,7 @@ from kobot.world.config import WorldConfig
 from kobot.world.scenes import LAB_ARENA_M, LAB_CUE_RADIUS_M
 
 TICK_S = robot.LLC_CONTROL_PERIOD_MS / 1000.0
+TICK_MS = round(TICK_S * 1000)
 INA219_ADDRESS = robot.INA219_I2C_ADDRESS
 PCA9685_ADDRESS = robot.PCA9685_I2C_ADDRESS
 
@@ -175,16 +176,15 @@ class EmulatedSwarm:
             self._inputs(self.params, self.world[0], self.sense[0], self._travel, self._floors,
                          self._rnb_range, self._rnb_class, self._rnb_other)
             moved = self.boards.step() if self.boards is not None else self._step_elf()
-            self.v_left[0] = moved[0::2] / TICK_S
-            self.v_right[0] = moved[1::2] / TICK_S
+            np.divide(moved[0::2], TICK_S, out=self.v_left[0])  # into place: no temporaries
+            np.divide(moved[1::2], TICK_S, out=self.v_right[0])
             if self._noisy:
                 self.noise = self.rng.random((1, self.n, W.NZ_SIZE))
             self._step_and_sense(self.params, self.world, self.v_left, self.v_right, TICK_S,
                                  self.noise, self.sense)
-            dt_ms = round(TICK_S * 1000)
             for r in self.robots:
-                r.battery.tick(dt_ms)
-                r.gripper.tick(dt_ms)
+                r.battery.tick(TICK_MS)
+                r.gripper.tick(TICK_MS)
             self.injector.tick(TICK_S)
             self.time_s += TICK_S
             self.ticks += 1
