@@ -170,6 +170,10 @@ class FaultInjector:
             ppm = round(config.ir_symbol_error_rate * 1e6)
             for i in range(len(swarm.robots)):
                 boards.lib.kb_rnb_ir_symbol_error_ppm(boards.handle, i, ppm)
+        else:  # the flashed images: the envelope path between them (emulator/stm32/swarm_boards)
+            for i, r in enumerate(swarm.robots):
+                if hasattr(r.rnb, "set_ir_symbol_error_rate"):
+                    r.rnb.set_ir_symbol_error_rate(config.ir_symbol_error_rate, seed * 1000 + i)
 
     def _happens(self, rate_per_s: float, dt_s: float) -> bool:
         return rate_per_s > 0 and self.rng.random() < rate_per_s * dt_s

@@ -9,7 +9,10 @@ speeds from the native library's motor/track model; RnB ``scan``/``emitting``/
 - IR: a robot's emitter envelope (its TIM1 carrier switching, taken from the image) reaches the
   receivers of the sectors in which the world says another robot sees it, one control tick
   (20 ms) later, through a TSOP-like receiver (output low while the carrier is present, both
-  edges delayed by 7 carrier periods).
+  edges delayed by 7 carrier periods). The image plays its ID bursts and its IR data frames
+  (docs/design/ir-link.md) through the same envelope; with a symbol error rate
+  (FaultConfig.ir_symbol_error_rate) each mark reaching a receiver moves one unit T (300 us)
+  early or late with that probability (here on every mark, ID bursts included).
 
 Each board has its own lock: a bridge thread's I2C transaction and the swarm's stepping never run
 the same chip at once.
@@ -19,10 +22,17 @@ from __future__ import annotations
 
 import threading
 
+import numpy as np
+
 from kobot.emulator.stm32.boards import ElfLlcBoard, ElfRnbBoard
 from kobot.emulator.stm32.cortex import TQ_HZ
 
 TSOP_DELAY_S = 7 / 40_000
+TSOP_TQ = round(TSOP_DELAY_S * TQ_HZ)
+TICK_S = 0.02
+TICK_TQ = round(TICK_S * TQ_HZ)
+LINE_CODE_T_S = 12 / 40_000  # firmware/rnb/core/rnb_ir.h RNB_IR_T_US
+LINE_CODE_T_TQ = round(LINE_CODE_T_S * TQ_HZ)
 
 
 class _Locked:
@@ -112,9 +122,32 @@ class SwarmRnb(_Locked):
         self._robot_id = robot_id
         self.ring = ring
         ring[robot_id] = self
-        self.last_tick_envelope: list[tuple[float, bool]] = []
-        self._tick_start_t = board.chip.m.t
+        self.last_tick_envelope: list[tuple[float, bool]] = []  # seconds into the last tick
+        self.world_envelope: list[tuple[int, bool]] = []  # the same edges, world time in TQ
+        self._ticks = 0  # the swarm steps every image once per tick: the world clock, in ticks
+        board.chip.tim[1].envelope_trace.clear()
         self.dead_sensors = board.dead_sensors  # VL6180X parts that stop answering
+        self.symbol_error_rate = 0.0
+        self.rng = np.random.Generator(np.random.PCG64(robot_id))
+
+    def set_ir_symbol_error_rate(self, rate: float, seed: int) -> None:
+        """Per mark reaching this board's receivers: the probability it moves one T."""
+        self.symbol_error_rate = float(rate)
+        self.rng = np.random.Generator(np.random.PCG64(seed))
+
+    def _heard(self, envelope):
+        """A peer's envelope as this board's receivers see it: with the symbol error rate, a
+        mark (its on edge and the off edge after it) moves one T early or late."""
+        if self.symbol_error_rate <= 0:
+            return envelope
+        out, shift = [], 0
+        for t, on in envelope:
+            if on:
+                shift = 0
+                if self.rng.random() < self.symbol_error_rate:
+                    shift = LINE_CODE_T_TQ if self.rng.random() < 0.5 else -LINE_CODE_T_TQ
+            out.append((t + shift, on))
+        return out
 
     @property
     def provisioned_id(self) -> int:
@@ -127,25 +160,35 @@ class SwarmRnb(_Locked):
 
     def scan(self, ranges_m, classes, other_ids) -> None:
         """Run the image 20 ms with each sector's ToF target at the world's range (class 0:
-        none) and, in each sector that sees a robot (class 2), that robot's emitter envelope of
-        the previous tick on the sector's IR receiver."""
+        none) and, in each sector that sees a robot (class 2), that robot's emitter envelope on
+        the sector's IR receiver one tick (20 ms) after the robot emitted it.
+
+        Times cross between images as world time: each image's clock runs ahead of the world's
+        by the time its I2C transactions took between scans, so an edge is taken back to world
+        time with its sender's lead and forward with the receiver's. An envelope therefore
+        arrives whole even when the Pi's transactions fall in the middle of a data frame, and
+        what the image emits during a transaction is kept too."""
         with self.lock:
             b = self.board
             m = b.chip.m
             b.set_ranges_mm([r * 1000.0 if c != 0 else None for r, c in zip(ranges_m, classes)])
-            t0 = m.t
+            self._ticks += 1
+            lead = m.t - self._ticks * TICK_TQ  # this image's clock minus the world's
             for k, (cls, rid) in enumerate(zip(classes, other_ids)):
                 peer = self.ring.get(rid) if cls == 2 else None
                 if peer is None or peer is self:
                     continue
-                for t_rel_s, on in peer.last_tick_envelope:
-                    t = t0 + int((t_rel_s + TSOP_DELAY_S) * TQ_HZ)
-                    inp = b.receivers[k]
+                inp = b.receivers[k]
+                for w, on in self._heard(peer.world_envelope):
+                    t = max(w + TICK_TQ + TSOP_TQ + lead, m.t)
                     m.schedule(t, lambda _i=inp, _on=on: _i.set(0 if _on else 1))
             trace = b.chip.tim[1].envelope_trace
-            trace.clear()
             b.chip.run_for(0.02)
-            self.last_tick_envelope = [((t - t0) / TQ_HZ, on) for t, on in trace]
+            # everything emitted since the last scan, transactions in between included
+            self.world_envelope = [(t - lead, on) for t, on in trace]
+            self.last_tick_envelope = [((t - lead) / TQ_HZ - (self._ticks - 1) * TICK_S, on)
+                                       for t, on in trace]
+            trace.clear()
 
 
 def make_elf_boards(seed: int, robot_id: int, ring: dict):
