@@ -226,3 +226,18 @@ def test_vdbe_epsilons_are_not_shared():
     a[L.STATE_VDBE_EPS + 1] = 0.2
     keep_smaller_epsilon(params, a, b)
     assert epsilon_for(params, b, 1) == 1.0 and math.isnan(b[L.STATE_EPS_SHARED])
+
+
+def test_srla_averaging_at_meetings_runs_identically_compiled_and_interpreted():
+    prof = load_profile("rla-reference")
+    world = prof.world_config(*ARENA, 1.0)
+    bp = prof.behaviour_params(*ARENA, world.n_landmarks)
+    assert bp.sharing_rule == "meet-average"
+    setup = SimSetup(algo="srla", world=world, behaviour=bp, n_robots=10, duration_s=600.0)
+    a = simulate(setup, 1, 5, engine="numba")
+    b = simulate(setup, 1, 5, engine="python")
+    assert a.merges[0] > 0 and np.array_equal(a.merges, b.merges)
+    assert np.array_equal(a.nas, b.nas) and np.array_equal(a.final_world, b.final_world)
+    assert np.array_equal(a.run_state.q, b.run_state.q, equal_nan=True)
+    assert np.array_equal(a.run_state.state, b.run_state.state, equal_nan=True)
+    assert not np.isnan(a.run_state.state[0, :, L.STATE_EPS_SHARED]).all()  # the rule acted
