@@ -85,9 +85,10 @@ def _batch(out: Path, duration_s: float | None, workers: int) -> None:
     (out / "demo.json").write_text(json.dumps(summary, indent=1))
 
 
-# The CPU time numba took here to compile the emulated world and the batch simulator from an
-# empty cache (44 s in all; on a loaded machine the wait is longer); later runs load it at once
-COMPILE_ABOUT_S = {"emulator": 10, "sim": 35}
+# The CPU time numba took here to compile the emulated world (17 s measured at load 13, 7 for
+# sense_world and 10 for the tick) and the batch simulator from an empty cache; on a loaded
+# machine the wait is longer; later runs load them at once
+COMPILE_ABOUT_S = {"emulator": 15, "sim": 35}
 
 
 def _compile_notice(what: str) -> None:
