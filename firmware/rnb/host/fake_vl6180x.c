@@ -105,6 +105,7 @@ static void set_enable(void *ctx, uint8_t sensor, uint8_t enable)
     if (!enable)
         chip_reset(c);
     c->enabled = enable;
+    bus->wake_us = bus->now_us; /* a boot may be pending: the next advance looks */
 }
 
 static void finish_measurements(fake_bus_t *bus)
@@ -144,9 +145,29 @@ static void finish_measurements(fake_bus_t *bus)
     }
 }
 
+/* The soonest time a chip's state can change by itself, from now: a VHV calibration's or a
+ * measurement's end; now while a chip is enabled but not booted (dead, it may come back at
+ * any time through its flag), and now + 2^30 us when nothing is pending. */
+static uint32_t next_wake(const fake_bus_t *bus)
+{
+    uint32_t now = bus->now_us, wake = now + (1u << 30);
+    for (uint8_t i = 0; i < bus->n_chips; i++) {
+        const fake_vl6180x_t *c = &bus->chips[i];
+        if (c->enabled && !c->booted)
+            return now;
+        if (c->vhv_running && (int32_t)(c->vhv_until_us - wake) < 0)
+            wake = c->vhv_until_us;
+        if (c->measuring && (int32_t)(c->done_at_us - wake) < 0)
+            wake = c->done_at_us;
+    }
+    return wake;
+}
+
 void fake_bus_advance(fake_bus_t *bus, uint32_t us)
 {
     bus->now_us += us;
+    if ((int32_t)(bus->now_us - bus->wake_us) < 0)
+        return; /* nothing can have finished: the scan below would change nothing */
     for (uint8_t i = 0; i < bus->n_chips; i++) {
         fake_vl6180x_t *c = &bus->chips[i];
         if (c->enabled && !c->booted && !c->dead && bus->now_us - c->enabled_at_us >= RNB_FAKE_BOOT_US)
@@ -160,6 +181,7 @@ void fake_bus_advance(fake_bus_t *bus, uint32_t us)
         }
     }
     finish_measurements(bus);
+    bus->wake_us = next_wake(bus);
 }
 
 uint32_t fake_measurement_us(const fake_vl6180x_t *c)
@@ -196,6 +218,7 @@ static void register_written(fake_bus_t *bus, fake_vl6180x_t *c, uint16_t reg, u
             r->value = 0x03u; /* trigger held, vhv_status set, until the firmware is done */
             c->vhv_until_us = bus->now_us + CHIP_VHV_US;
             c->vhv_running = 1;
+            bus->wake_us = bus->now_us;
             set_result(c, VL6180X_RESULT__RANGE_STATUS,
                        fake_reg(c, VL6180X_RESULT__RANGE_STATUS) & (uint8_t)~1u);
         }
@@ -215,6 +238,7 @@ static void register_written(fake_bus_t *bus, fake_vl6180x_t *c, uint16_t reg, u
                 bus->neighbour_overlaps++;
             c->measuring = 1;
             c->done_at_us = bus->now_us + fake_measurement_us(c);
+            bus->wake_us = bus->now_us;
             c->measurements++;
         }
         return;

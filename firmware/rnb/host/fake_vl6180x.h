@@ -74,6 +74,10 @@ typedef struct {
     uint32_t transactions;
     uint32_t address_conflicts;
     uint32_t neighbour_overlaps; /* a chip started ranging while a neighbour was ranging */
+    /* No chip's state can change before this time (its earliest boot, VHV or measurement end):
+     * fake_bus_advance skips its scan of the chips until then. Whatever starts one sets it to
+     * now; 0 after fake_bus_init, so the first advance scans. */
+    uint32_t wake_us;
     rnb_tof_hw_t hw;
 } fake_bus_t;
 
