@@ -30,6 +30,7 @@ from kobot.controller.behaviours.layout import CMD_OMEGA_RAD_S, CMD_V_M_S
 from kobot.controller.jit import hot_jitable
 from kobot.controller.runlog import kobot_version
 from kobot.sim import engine as E
+from kobot.sim import irshare as IR
 from kobot.sim.bench import bench_scene
 from kobot.world import engine as W
 from kobot.world.contacts import solve_contacts
@@ -160,7 +161,7 @@ def record(setup, trials: int, seed: int, every_steps: int, n_snapshots: int, re
 
     def recording(*args):
         (_algo, _wparams, _bparams, world, sense, _obs, state, q, cmd, _v_left, _v_right,
-         rand, noise, noisy, first, _dt_s, _slots, _nas, _merges, _sent_back) = args
+         rand, noise, noisy, first, _dt_s, _slots, _nas, _merges, _sent_back, *_ir) = args
         if first > 0 and first % every_steps == 0 and len(snaps) < n_snapshots:
             snaps.append({"world": world.copy(), "sense": sense.copy(), "state": state.copy(),
                           "q": q.copy(), "cmd": cmd.copy(), "rand": rand[:, :replay_steps].copy(),
@@ -206,7 +207,7 @@ def _first_step_inputs(snaps, run, code, wparams, bparams, trials, n, dt_s, nois
             sn["q"].copy(), sn["cmd"].copy(), vls[k], vrs[k], np.ascontiguousarray(sn["rand"][:, :1]),
             np.ascontiguousarray(sn["noise"][:, :1]), noisy, sn["first"], dt_s,
             np.full(1, -1, dtype=np.int64), np.zeros((trials, 1)), np.zeros(trials, dtype=np.int64),
-            np.zeros(trials, dtype=np.int64))
+            np.zeros(trials, dtype=np.int64), *IR.wifi_arrays(trials, n))
     return worlds, senses, states, qs, rands, noises, t_s, vls, vrs
 
 
@@ -221,6 +222,7 @@ def measure(trials: int = 8, every_steps: int = 4096, n_snapshots: int = 24,
     snaps = record(setup, trials, seed, every_steps, n_snapshots, replay_steps)
     n = setup.n_robots
     run = E.compiled_run_steps()
+    ir_wifi = IR.wifi_arrays(trials, n)
 
     # the whole loop, replay_steps from every snapshot
     def whole():
@@ -238,7 +240,7 @@ def measure(trials: int = 8, every_steps: int = 4096, n_snapshots: int = 24,
             m = np.zeros(trials, dtype=np.int64)
             sb = np.zeros(trials, dtype=np.int64)
             run(code, wparams, bparams, world, sense, obs, state, q, cmd, vl, vr, sn["rand"],
-                sn["noise"], noisy, sn["first"], dt_s, slots, nas, m, sb)
+                sn["noise"], noisy, sn["first"], dt_s, slots, nas, m, sb, *ir_wifi)
 
     whole_s = _best(whole, repeats)
     whole_ns = whole_s / (len(snaps) * trials * n * replay_steps) * 1e9

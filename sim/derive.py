@@ -10,6 +10,7 @@ import numpy as np
 
 from kobot.controller.behaviours.algorithms import thesis_order
 from kobot.sim.experiment_file import ALONE, SHARING, is_main_comparison
+from kobot.sim.ir_report import derive_ir
 from kobot.sim.stats import bootstrap_diff_ci, bootstrap_mean_ci, mann_whitney_p, trend
 
 
@@ -130,6 +131,7 @@ def derive(data: dict) -> dict:
                         for k, v in out["trend"].items()}
     else:
         out["trend"] = None
+    out["ir_sharing"] = derive_ir(out)
     return out
 
 
@@ -142,6 +144,7 @@ _DERIVED_ALGO_KEYS = ("steady_median", "steady_q1", "steady_q3", "steady_mean", 
 def raw_part(stored: dict) -> dict:
     raw = json.loads(json.dumps(stored))
     raw.pop("trend", None)
+    raw.pop("ir_sharing", None)
     for s in raw["settings"]:
         s.pop("comparisons", None)
         s.pop("last_half_gap", None)

@@ -62,6 +62,7 @@ from kobot.controller.behaviours.qtable import average_q, copy_q, merge_q, merge
 from kobot.controller.behaviours.srla import may_merge
 from kobot.controller.behaviours.state import new_state
 from kobot.controller.jit import hot_jitable, jitable
+from kobot.sim import irshare as IR
 from kobot.world import engine as W
 from kobot.world.config import WorldConfig
 
@@ -89,6 +90,10 @@ class SimSetup:
     nas_period_s: float = 10.0
     #: extra free space around each robot at the start (random uniform poses otherwise)
     start_clearance_m: float = 0.0
+    #: how SRLA's tables travel: "wifi" (at once, lossless) or "ir" (sim/irshare.py)
+    sharing: str = "wifi"
+    #: with sharing = "ir": probability that a bit on the infrared link is wrong
+    ir_bit_error_rate: float = 0.0
 
     def __post_init__(self) -> None:
         algo_code(self.algo)  # raises with the list of valid names
@@ -104,6 +109,7 @@ class SimSetup:
             raise ValueError(
                 f"the behaviour expects {self.behaviour.n_landmarks} landmarks but the world has "
                 f"{self.world.n_landmarks}: set BehaviourParams(n_landmarks=...) to match")
+        IR.check_setup(self)
 
     @classmethod
     def thesis(cls, algo: str, arena_width_m: float, arena_height_m: float, cue_radius_m: float,
@@ -154,6 +160,8 @@ class RunState:
     behaviour_generators: list   # one np.random.Generator per trial
     noise_generators: list
     steps_done: int
+    #: the IR link's arrays and frame-loss generators (sim/irshare.py, IrRun)
+    ir: IR.IrRun | None = None
 
 
 @dataclass
@@ -178,6 +186,8 @@ class SimResult:
     trace_t_s: np.ndarray | None = None
     #: what simulate(..., resume=this result) continues from
     run_state: RunState | None = None
+    #: (n_trials, IRC_SIZE) counters of the IR exchanges (sim/irshare.py IRC_NAMES)
+    ir_counts: np.ndarray | None = None
 
     @property
     def q_updates(self) -> np.ndarray:
@@ -299,7 +309,8 @@ def share(bparams, qt, ct):
 
 
 def run_steps(algo, wparams, bparams, world, sense, obs, state, q, cmd, v_left, v_right,
-              rand, noise, noise_per_step, first_step, dt_s, sample_slot, nas, merges, sent_back):
+              rand, noise, noise_per_step, first_step, dt_s, sample_slot, nas, merges, sent_back,
+              irp, irs, irc, qsnap, ir_rand):
     """Advance every trial by rand.shape[0] steps. sense must hold the current readings on
     entry (the world refreshes it at the end of every step).
 
@@ -307,7 +318,9 @@ def run_steps(algo, wparams, bparams, world, sense, obs, state, q, cmd, v_left, 
     world uniforms (noise_per_step False: the single slice is reused, e.g. quiet noise). Trial
     first, so each trial's generator fills its own contiguous block with no copy;
     first_step: global index of the first step (time = index * dt_s at its start);
-    sample_slot[s]: NAS sample to write at the end of step s, or -1.
+    sample_slot[s]: NAS sample to write at the end of step s, or -1;
+    irp, irs, irc, qsnap, ir_rand: the IR link's parameters, state, counters, table snapshots
+    and uniforms (T, steps, N) (sim/irshare.py; unused when irp says Wi-Fi).
     """
     n_steps = rand.shape[1]
     n_trials = world.shape[0]
@@ -332,7 +345,11 @@ def run_steps(algo, wparams, bparams, world, sense, obs, state, q, cmd, v_left, 
                 v_right[t, i] = vr
             sent_back[t] += W.step_trial(wparams, wt, v_left[t], v_right[t], dt_s, ntr, st)
             if ALGO_SHARES[algo]:
-                merges[t] += share(bparams, q[t], cmd[t])
+                if irp[IR.IRP_SHARING] == IR.SHARING_IR:
+                    merges[t] += IR.ir_share_step(irp, q[t], qsnap[t], cmd[t], st, irs[t], irc[t],
+                                                  ir_rand[t, s], dt_s)
+                else:
+                    merges[t] += share(bparams, q[t], cmd[t])
             if slot >= 0:
                 nas[t, slot] = W.nas_trial(wparams, wt)
 
@@ -351,7 +368,7 @@ def compiled_run_steps():
         # atomic refcount updates around every call that passes an array view cost more than
         # the behaviour itself (measured: 6x slower with them).
         _RUN_STEPS_COMPILED = compile_with_dependencies(
-            run_steps, [behaviours, W, *W.jit_dependencies()], _nrt=False)
+            run_steps, [behaviours, W, IR, *W.jit_dependencies()], _nrt=False)
     return _RUN_STEPS_COMPILED
 
 
@@ -418,6 +435,7 @@ def simulate(setup: SimSetup, trials, seed: int, *, engine: str = "numba",
         done = int(rs.steps_done)
         merges = resume.merges.copy()
         sent_back = resume.sent_back.copy()
+        ir = rs.ir.copy()
         kept = resume.nas.shape[1]
         nas[:, :kept] = resume.nas
         # a sample the shorter run stopped just before (its time fell inside the last step)
@@ -451,6 +469,7 @@ def simulate(setup: SimSetup, trials, seed: int, *, engine: str = "numba",
         cmd = np.zeros((n_trials, n, CMD_SIZE))
         merges = np.zeros(n_trials, dtype=np.int64)
         sent_back = np.zeros(n_trials, dtype=np.int64)
+        ir = IR.IrRun.new(setup, seed, trial_ids, q.shape)
         # the readings before the first step, with their own noise draw
         first_noise = W.quiet_noise(n_trials, n)
         if noisy:
@@ -493,11 +512,12 @@ def simulate(setup: SimSetup, trials, seed: int, *, engine: str = "numba",
             beh_gens[t].random(out=rand_buf[t])
             if noisy:
                 noise_gens[t].random(out=noise_buf[t])
+        ir_rand = ir.draw(k)
         rand = rand_buf
         noise = noise_buf
         step_fn(code, wparams, bparams, world, sense, obs, state, q, cmd, v_left, v_right,
                 rand, noise, noisy, done, setup.dt_s, sample_at[done:done + k], nas, merges,
-                sent_back)
+                sent_back, ir.params, ir.state, ir.counts, ir.snapshot, ir_rand)
         done += k
         if trace_every_steps is not None:
             frames.append(world[:, W.W_X:W.W_THETA + 1].copy())
@@ -516,7 +536,8 @@ def simulate(setup: SimSetup, trials, seed: int, *, engine: str = "numba",
         trace_t_s=np.asarray(frame_steps, dtype=float) * setup.dt_s if frames else None,
         run_state=RunState(world=world, sense=sense, obs=obs, state=state, q=q, cmd=cmd,
                            behaviour_generators=beh_gens, noise_generators=noise_gens,
-                           steps_done=done))
+                           steps_done=done, ir=ir),
+        ir_counts=ir.counts.copy() if ir.active else None)
 
 
 def _check_resumable(previous: SimResult, setup: SimSetup, trial_ids: np.ndarray, seed: int) -> None:
@@ -543,14 +564,15 @@ def select_trials(result: SimResult, positions) -> SimResult:
         state=rs.state[pos].copy(), q=rs.q[pos].copy(), cmd=rs.cmd[pos].copy(),
         behaviour_generators=[copy.deepcopy(rs.behaviour_generators[k]) for k in pos],
         noise_generators=[copy.deepcopy(rs.noise_generators[k]) for k in pos],
-        steps_done=rs.steps_done)
+        steps_done=rs.steps_done, ir=None if rs.ir is None else rs.ir.select(pos))
     n = result.setup.n_robots
     return SimResult(
         setup=result.setup, trials=result.trials[pos].copy(), seed=result.seed,
         sample_times_s=result.sample_times_s, nas=result.nas[pos].copy(),
         merges=result.merges[pos].copy(), sent_back=result.sent_back[pos].copy(),
         robot_steps=int(pos.size) * n * (0 if rs is None else rs.steps_done), wall_s=0.0,
-        final_world=result.final_world[pos].copy(), trace=None, run_state=state)
+        final_world=result.final_world[pos].copy(), trace=None, run_state=state,
+        ir_counts=None if result.ir_counts is None else result.ir_counts[pos].copy())
 
 
 def join_trials(parts: list[SimResult]) -> SimResult:
@@ -580,13 +602,15 @@ def join_trials(parts: list[SimResult]) -> SimResult:
             obs=cat(lambda p: p.run_state.obs), state=cat(lambda p: p.run_state.state),
             q=cat(lambda p: p.run_state.q), cmd=cat(lambda p: p.run_state.cmd),
             behaviour_generators=[beh[k] for k in order], noise_generators=[noi[k] for k in order],
-            steps_done=steps.pop())
+            steps_done=steps.pop(), ir=IR.IrRun.join([p.run_state.ir for p in parts], order))
     return SimResult(
         setup=first.setup, trials=trials[order], seed=first.seed,
         sample_times_s=first.sample_times_s, nas=cat(lambda p: p.nas),
         merges=cat(lambda p: p.merges), sent_back=cat(lambda p: p.sent_back),
         robot_steps=int(sum(p.robot_steps for p in parts)), wall_s=float(sum(p.wall_s for p in parts)),
-        final_world=cat(lambda p: p.final_world), trace=None, run_state=state)
+        final_world=cat(lambda p: p.final_world), trace=None, run_state=state,
+        ir_counts=(cat(lambda p: p.ir_counts) if all(p.ir_counts is not None for p in parts)
+                   else None))
 
 
 def warm_up(setup: SimSetup | None = None) -> float:

@@ -51,6 +51,7 @@ else:  # pragma: no cover
 from kobot.sim.derive import derive, raw_part
 from kobot.sim.experiment_config import check_experiment
 from kobot.sim.experiment_file import SHARING, Experiment, load_experiment, setups_for
+from kobot.sim.irshare import IRC_NAMES
 from kobot.sim.metrics import moving_average, nas_final, quarter_means, steady_state_index
 from kobot.sim.report import deviations_for, profile_source, render_report
 
@@ -274,6 +275,9 @@ def collect(exp: Experiment, by_setting, history=None) -> dict:
                 "last_quarter_trials": None if last is None else [round(float(v), 6) for v in last],
                 "nas_digest_trials": _trial_digests(b.nas),
             }
+            if b.result is not None and b.result.ir_counts is not None:
+                entry["ir_trials"] = {name: [int(v) for v in b.result.ir_counts[:, k]]
+                                      for k, name in enumerate(IRC_NAMES)}
             if b.result is not None and b.result.run_state is not None:
                 entry["q_updates_per_robot_trials"] = [
                     round(float(v), 3) for v in b.q_updates.mean(axis=1)]
@@ -287,6 +291,7 @@ def collect(exp: Experiment, by_setting, history=None) -> dict:
                          "ratio": round(s.ratio, 6), "thesis": s.thesis, "algos": algos,
                          "behaviour": s.behaviour, "world": s.world, "trend": s.trend,
                          "extend": s.extend, "length_reason": s.length_reason,
+                         "sharing": s.sharing,
                          "durations_s": [float(d) for d in durations]})
     cap = exp.max_duration_s if exp.max_duration_s is not None else exp.duration_s
     return {"version": RESULTS_VERSION, "experiment": exp.name, "title": exp.title,

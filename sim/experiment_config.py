@@ -25,6 +25,7 @@ convert values without surprises. The limits:
 | ``algos`` / ``algo`` | from beeclust, lba, rla, srla |
 | ``thesis`` | table of algorithm = NAS in 0..1 |
 | ``seeds`` | 1..1000 integers 0..2**63 - 1 |
+| ``sharing`` | a setting's: ``"wifi"`` (default) or ``"ir"`` (SRLA's tables over the RnB link; the setting must run srla) |
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ import math
 from kobot.controller.behaviours.algorithms import ALGO_NAMES as ALGOS
 
 MAX_ROBOTS = 10_000
+SHARINGS = ("wifi", "ir")   # kobot.sim.irshare.SHARING_NAMES (checked equal in its tests)
 MAX_DURATION_S = 1e8
 MAX_TRIALS = 1000
 MAX_SEED = 2**63 - 1
@@ -153,6 +155,11 @@ def check_experiment(data: dict, path) -> None:
                 _fail(where, "algos", algos, f"a non-empty list from {', '.join(ALGOS)}")
             for a in algos:
                 _algo(where, "algos", a)
+        if "sharing" in s:
+            if s["sharing"] not in SHARINGS:
+                _fail(where, "sharing", s["sharing"], f"one of {', '.join(SHARINGS)}")
+            if s["sharing"] != "wifi" and "srla" not in s.get("algos", []):
+                _fail(where, "sharing", s["sharing"], "a setting that runs srla (only SRLA shares)")
         if "thesis" in s:
             for k, v in _table(f"{where} thesis", s["thesis"], "algorithm = NAS").items():
                 _algo(f"{where} thesis", "key", k)

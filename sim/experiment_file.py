@@ -22,7 +22,8 @@ EXPERIMENT_KEYS = {"name", "title", "trials", "duration_s", "seed", "dt_s", "nas
                    "box_last_s", "tolerance", "compare", "profile", "settled_before_fraction",
                    "max_duration_s"}
 SETTING_KEYS = {"name", "arena", "cue_radius_m", "robots", "algos", "thesis", "series",
-                "duration_s", "behaviour", "world", "trend", "extend", "length_reason"}
+                "duration_s", "behaviour", "world", "trend", "extend", "length_reason",
+                "sharing"}
 #: a row is settled when the steady-state band was entered before this fraction of the run
 SETTLED_BEFORE_FRACTION = 0.8
 #: the issue's comparison: the algorithm that shares Q-tables against the one that learns alone
@@ -57,6 +58,8 @@ class Setting:
     extend: bool = True
     #: why a fixed-length setting has its length (said in the report)
     length_reason: str = ""
+    #: how SRLA's tables travel: "wifi" or "ir" (sim/irshare.py)
+    sharing: str = "wifi"
 
     @property
     def slug(self) -> str:
@@ -118,7 +121,8 @@ def load_experiment(path: Path) -> Experiment:
             {k: float(v) for k, v in s.get("thesis", {}).items()}, str(s.get("series", "")),
             None if "duration_s" not in s else float(s["duration_s"]),
             dict(s.get("behaviour", {})), dict(s.get("world", {})), bool(s.get("trend", True)),
-            bool(s.get("extend", True)), str(s.get("length_reason", ""))))
+            bool(s.get("extend", True)), str(s.get("length_reason", "")),
+            str(s.get("sharing", "wifi"))))
     if not settings:
         raise ValueError(f"{path}: no [[setting]] tables")
     names = [s.name for s in settings]
@@ -146,7 +150,7 @@ def scenario_for(exp: Experiment, s: Setting, algos=None, duration_s=None) -> di
             "robots": s.robots, "duration_s": duration_s or s.duration_s or exp.duration_s,
             "trials": exp.trials, "seed": exp.seed, "dt_s": exp.dt_s,
             "nas_period_s": exp.nas_period_s, "world": world, "behaviour": behaviour,
-            "profile": exp.profile}
+            "profile": exp.profile, "sharing": s.sharing}
 
 
 def setups_for(exp: Experiment):

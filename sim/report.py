@@ -8,6 +8,7 @@ import math
 from pathlib import Path
 
 from kobot.sim.experiment_file import ALONE, SHARING, is_main_comparison
+from kobot.sim.ir_report import ir_section
 from kobot.sim.metrics import SMOOTH_SAMPLES
 
 ALPHA_LEVEL = 0.05
@@ -75,7 +76,7 @@ def _verdict(comp: dict) -> str:
 def render_report(summary: dict) -> str:
     """The report, from results.json alone."""
     L = []
-    for section in (_header, _definitions, _nas_table, _srla_minus_rla, _last_half,
+    for section in (_header, _definitions, _nas_table, _srla_minus_rla, _last_half, ir_section,
                     _other_comparisons, _settling, _deviations):
         L += section(summary)
     L += ["", "## Figures", "", "![NAS over time](nas_curves.png)", "",

@@ -37,7 +37,11 @@ def make_setups(scenario: dict, args=None):
             bp = from_args(args, bp)
     except (TypeError, ValueError) as exc:
         raise ScenarioError(f"invalid scenario: {exc}") from None
-    setups = [SimSetup(algo=a, world=world, behaviour=bp, n_robots=scenario["robots"],
-                       duration_s=scenario["duration_s"], dt_s=scenario["dt_s"],
-                       nas_period_s=scenario["nas_period_s"]) for a in scenario["algos"]]
+    try:
+        setups = [SimSetup(algo=a, world=world, behaviour=bp, n_robots=scenario["robots"],
+                           duration_s=scenario["duration_s"], dt_s=scenario["dt_s"],
+                           nas_period_s=scenario["nas_period_s"],
+                           sharing=scenario.get("sharing", "wifi")) for a in scenario["algos"]]
+    except ValueError as exc:
+        raise ScenarioError(f"invalid scenario: {exc}") from None
     return setups, world, bp
