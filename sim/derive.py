@@ -55,6 +55,13 @@ def _degenerate(x: dict, y: dict) -> dict | None:
 def derive(data: dict) -> dict:
     """Every statistic of the report, from the per-trial values in ``data`` (deterministic:
     the bootstrap is seeded from the experiment's seed)."""
+    out = _derive_settings(data)
+    out["ir_sharing"] = derive_ir(out)   # SRLA over IR against its Wi-Fi twins (sim/ir_report.py)
+    return out
+
+
+def _derive_settings(data: dict) -> dict:
+    """The per-setting statistics and the trend of SRLA - RLA."""
     out = json.loads(json.dumps(data))  # a deep copy that stays JSON
     rng = np.random.Generator(np.random.PCG64(int(data["seed"]) + 12_345))
     frac = float(data["settled_before_fraction"])
@@ -131,7 +138,6 @@ def derive(data: dict) -> dict:
                         for k, v in out["trend"].items()}
     else:
         out["trend"] = None
-    out["ir_sharing"] = derive_ir(out)
     return out
 
 
