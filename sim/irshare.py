@@ -6,9 +6,10 @@ merge their tables at once and without loss (:func:`kobot.sim.engine.share`). Wi
 ``sharing="ir"`` the same meeting rule (:func:`kobot.controller.behaviours.srla.may_merge`)
 *starts* an exchange, which then has to get both tables across the link:
 
-- each table is encoded as the robot would send it (``irlink.encode_q_table``: 8-bit codes, the
-  shorter of dense and "visited entries only"; :func:`message_bytes` gives the same length,
-  checked against the encoder in tests) and cut into frames (``irlink.fragment``);
+- each table is encoded as the robot would send it (``kobot.controller.irshare.table_message``:
+  a 2-byte header, then ``irlink.encode_q_table``'s 8-bit codes, the shorter of dense and
+  "visited entries only"; :func:`message_bytes` gives the encoder's length, checked against it
+  in tests) and cut into frames (``irlink.fragment``);
 - the tables go one after the other (the link is half duplex): first the initiator's, then the
   partner's, each frame costing the listen-before-talk idle time plus its airtime at the link's
   guaranteed rate (``irlink.frame_airtime_s``, worst case), so the time of an exchange is
@@ -44,10 +45,11 @@ import numpy as np
 from kobot.controller import irlink
 from kobot.controller.behaviours.layout import CMD_PARTNER_ID, CMD_SHARE, CMD_WAITING, N_RNB_SECTORS
 from kobot.controller.behaviours.srla import may_merge
+from kobot.controller.irshare import SHARINGS, TABLE_HEADER_BYTES
 from kobot.controller.jit import jitable
 from kobot.world.layout import S_RNB_ID
 
-SHARING_NAMES = ("wifi", "ir")
+SHARING_NAMES = SHARINGS   # the robot's names (kobot.controller.irshare)
 SHARING_WIFI = 0
 SHARING_IR = 1
 
@@ -62,7 +64,8 @@ IRP_SHARING = 0          # SHARING_WIFI / SHARING_IR
 IRP_BITS = 1             # bits per code
 IRP_PER_FRAME_BYTES = 2  # table bytes per frame (payload minus the fragment header)
 IRP_FRAGMENT_BYTES = 3
-IRP_FRAME_S = 4          # + b, b = 0..MAX_PAYLOAD_BYTES: LBT idle + airtime of a frame of b bytes
+IRP_HEADER_BYTES = 4     # before the encoded table: partner and tag (kobot.controller.irshare)
+IRP_FRAME_S = 5          # + b, b = 0..MAX_PAYLOAD_BYTES: LBT idle + airtime of a frame of b bytes
 IRP_FER = IRP_FRAME_S + irlink.MAX_PAYLOAD_BYTES + 1   # + b: frame-error rate of that frame
 IRP_SIZE = IRP_FER + irlink.MAX_PAYLOAD_BYTES + 1
 
@@ -109,6 +112,7 @@ def link_params(sharing: str, bit_error_rate: float = 0.0,
     p[IRP_BITS] = IR_BITS
     p[IRP_PER_FRAME_BYTES] = irlink.MAX_PAYLOAD_BYTES - irlink.FRAGMENT_BYTES
     p[IRP_FRAGMENT_BYTES] = irlink.FRAGMENT_BYTES
+    p[IRP_HEADER_BYTES] = TABLE_HEADER_BYTES
     for b in range(irlink.MAX_PAYLOAD_BYTES + 1):
         p[IRP_FRAME_S + b] = (link.lbt_idle_t * link.t_s
                               + irlink.frame_airtime_s(b, link, worst_case=True))
@@ -334,8 +338,8 @@ def start_exchange(irp, qt, qsnap, irs, i, j):
     irs[i, IRS_DIRECTION] = 0.0
     irs[i, IRS_FRAME] = 0.0
     irs[i, IRS_ELAPSED_S] = 0.0
-    irs[i, IRS_BYTES] = message_bytes(qt[i], bits)
-    irs[i, IRS_BYTES + 1] = message_bytes(qt[j], bits)
+    irs[i, IRS_BYTES] = irp[IRP_HEADER_BYTES] + message_bytes(qt[i], bits)
+    irs[i, IRS_BYTES + 1] = irp[IRP_HEADER_BYTES] + message_bytes(qt[j], bits)
 
 
 @jitable

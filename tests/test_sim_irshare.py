@@ -12,8 +12,10 @@ from hypothesis import strategies as st
 from kobot.controller import irlink
 from kobot.controller.behaviours.layout import CMD_PARTNER_ID, CMD_SHARE, CMD_SIZE, CMD_WAITING
 from kobot.controller.behaviours.qtable import merge_q
+from kobot.controller.irshare import SHARINGS, table_message
 from kobot.sim import irshare as IR
 from kobot.sim.engine import SimSetup, join_trials, select_trials, simulate
+from kobot.sim.experiment_config import SHARINGS as EXPERIMENT_SHARINGS
 from kobot.world import engine as W
 
 SHORT = SimSetup.thesis("srla", 1.4, 2.8, 0.3, 6, duration_s=400.0).with_(sharing="ir")
@@ -100,11 +102,11 @@ def _table(frac, seed=1, shape=(7, 44)):
 def test_both_tables_cross_in_the_links_transfer_time_one_after_the_other():
     q0, q1 = _table(1.0, 1), _table(0.3, 2)
     t, irc, qt = _exchange(q0, q1, dt_s=0.001)
-    need = (irlink.transfer_time_s(len(irlink.encode_q_table(q0)))
-            + irlink.transfer_time_s(len(irlink.encode_q_table(q1))))
+    need = (irlink.transfer_time_s(len(table_message(q0, 1, 1)))
+            + irlink.transfer_time_s(len(table_message(q1, 0, 1))))
     assert need - 0.001 <= t <= need + 0.002
-    frames = sum(len(irlink.fragment(irlink.encode_q_table(q))) for q in (q0, q1))
-    assert frames == 7 + 3                        # 312 B dense; 30 % visited: sparse, 3 frames
+    frames = sum(len(irlink.fragment(table_message(q, 0, 1))) for q in (q0, q1))
+    assert frames == 7 + 3                        # 314 B dense; 30 % visited: sparse, 3 frames
     assert list(irc) == [1, 1, 0, 2, frames, 0]
     for mine, other in ((0, q1), (1, q0)):
         expected = (q0 if mine == 0 else q1).copy()
@@ -175,6 +177,10 @@ def test_wifi_runs_draw_nothing_for_the_link():
     wifi = simulate(SHORT.with_(sharing="wifi"), 1, seed=2)
     assert wifi.ir_counts is None
     assert wifi.run_state.ir.generators == []
+
+
+def test_the_robot_the_simulator_and_experiment_files_know_the_same_sharings():
+    assert IR.SHARING_NAMES == SHARINGS == EXPERIMENT_SHARINGS
 
 
 def test_bad_sharing_options_are_refused_with_what_to_do():
