@@ -108,6 +108,9 @@ def register(subparsers) -> None:
     p.add_argument("--log-mcap", metavar="FILE", default=None,
                    help="when the run ends, also write its log as MCAP for Foxglove (needs --log, "
                         "or --log-dir with --emulate; the viz extra; docs/foxglove/)")
+    p.add_argument("--sharing", choices=("wifi", "ir"), default=None,
+                   help="SRLA: swap Q-tables over Wi-Fi (UDP, the default) or over the RnB "
+                        "board's infrared link (default: the config's swarm.sharing)")
     p.add_argument("--period-s", type=_positive(float, "a period", "s"), default=0.1, metavar="S",
                    help="control period in seconds (default 0.1: 10 Hz)")
     p.add_argument("--max-failed-cycles", type=_positive(int, "a number of cycles"), default=30,
@@ -335,6 +338,7 @@ def run_emulate(args) -> int:
                               log_dir=args.log_dir, faults=faults,
                               max_failed_cycles=args.max_failed_cycles, on_sample=on_sample,
                               stop_event=stop, link_grace_s=args.link_grace_s,
+                              sharing=args.sharing or "wifi",
                               **({} if args.boards == "core" else {"boards": args.boards}))
     except (ValueError, StateMismatchError, ImportError) as exc:
         return _error(str(exc))
@@ -411,6 +415,7 @@ def _check_log_mcap(args) -> None:
 def run_robot(args) -> int:
     from kobot.controller.behaviours.dispatch import algo_code, uses_q_table
     from kobot.controller.config import ConfigError, load_config
+    from kobot.controller.irshare import SHARE_WINDOW_S, ir_link
     from kobot.controller.odometry import Odometry, OdometryCalibration
     from kobot.controller.persistence import StateMismatchError, StateStore, StateUnusableError
     from kobot.controller.robot import (
@@ -484,7 +489,8 @@ def run_robot(args) -> int:
     try:
         if spec.needs_landmarks:
             camera = _open_camera(args, cfg, params)
-        if spec.shares:
+        sharing = args.sharing or cfg.sharing
+        if spec.shares and sharing == "wifi":
             link = _open_link(cfg, shape)
         if args.log:
             log_file = open(args.log, "a", encoding="utf-8")  # noqa: SIM115 - closed below
@@ -496,8 +502,11 @@ def run_robot(args) -> int:
                           "device / URL (--serial, --bus) and its permissions",
                           EXIT_BOARD_FAILURE)
         llc, rnb = LlcClient(transport), RnbClient(transport)
+        if spec.shares and sharing == "ir":
+            link = ir_link(rnb, robot_id, cfg.swarm_key, shape)
         controller = RobotController(
             llc, rnb, algo=args.algo, robot_id=robot_id, params=params, seed=args.seed,
+            share_window_s=SHARE_WINDOW_S[sharing],
             camera=camera, landmark_ids=args.landmark_ids, odometry=Odometry(cal), link=link,
             store=store, log_file=log_file, period_s=args.period_s,
             max_failed_cycles=args.max_failed_cycles, link_grace_s=args.link_grace_s)
@@ -676,7 +685,10 @@ def _report(controller, link, args) -> None:
              {k: v for k, v in s.failures.items() if v}, s.q_updates, s.saves, s.save_failures,
              s.board_resets, s.reconnects)
     summary = {"robot_id": controller.robot_id, "algo": args.algo, **s.summary()}
-    if link is not None:
+    if link is not None and hasattr(link, "ir_summary"):
+        summary.update(link.ir_summary())
+        log.info("IR link: %s", link.ir_summary())
+    elif link is not None:
         udp = link.stats.as_dict()
         udp["sent"] = link.send_stats.sent
         udp["send_errors"] = link.send_stats.errors

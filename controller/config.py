@@ -14,6 +14,7 @@ Example (all keys; only ``robot_id`` and ``swarm.key_hex`` are required)::
     udp_port = 47800
     broadcast_address = "192.168.4.255"
     supervision_port = 47801               # `kobot swarm` (default udp_port + 1)
+    sharing = "wifi"                       # SRLA's tables: "wifi" (UDP) or "ir" (the RnB board)
 
     [files]                                  # relative paths are relative to this file
     odometry_calibration = "odometry.toml"
@@ -44,6 +45,8 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10
 
 DEFAULT_CONFIG_PATH = Path("/etc/kobot/robot.toml")
 DEFAULT_UDP_PORT = 47800
+#: how SRLA's tables may travel (swarm.sharing, `kobot run --sharing`)
+SHARINGS = ("wifi", "ir")
 DEFAULT_BROADCAST_ADDRESS = "255.255.255.255"
 DEFAULT_SAVE_EVERY_UPDATES = 10
 # 128 bits is the least HMAC-SHA256 keys should carry; 32 bytes (64 hex digits) is recommended.
@@ -59,7 +62,7 @@ _KEY_HELP = (
 
 _ALLOWED = {
     "": {"robot_id", "swarm", "files", "persistence"},
-    "swarm": {"key_hex", "udp_port", "broadcast_address", "supervision_port"},
+    "swarm": {"key_hex", "udp_port", "broadcast_address", "supervision_port", "sharing"},
     "files": {"odometry_calibration", "camera_calibration", "floor_calibration", "state"},
     "persistence": {"save_every_updates"},
 }
@@ -89,6 +92,9 @@ class RobotConfig:
     floor_calibration_path: Path | None = None
     state_path: Path | None = None
     save_every_updates: int = DEFAULT_SAVE_EVERY_UPDATES
+    #: how SRLA's Q-tables travel: "wifi" (UDP, kobot.controller.comms) or "ir" (the RnB board's
+    #: infrared link, kobot.controller.irshare)
+    sharing: str = "wifi"
 
     def __repr__(self) -> str:
         # The key must never end up in a log line through a repr.
@@ -99,7 +105,8 @@ class RobotConfig:
             f"odometry_calibration_path={self.odometry_calibration_path}, "
             f"camera_calibration_path={self.camera_calibration_path}, "
             f"floor_calibration_path={self.floor_calibration_path}, "
-            f"state_path={self.state_path}, save_every_updates={self.save_every_updates})"
+            f"state_path={self.state_path}, save_every_updates={self.save_every_updates}, "
+            f"sharing={self.sharing!r})"
         )
 
 
@@ -172,6 +179,9 @@ def parse_config(
         save_every_updates=v.integer(persistence, "persistence.save_every_updates",
                                      default=DEFAULT_SAVE_EVERY_UPDATES, low=1, high=1_000_000,
                                      hint="how many Q-table updates may be lost at most"),
+        sharing=v.choice(swarm, "swarm.sharing", SHARINGS, default="wifi",
+                         hint="how SRLA's robots swap Q-tables: over Wi-Fi (UDP) or over the "
+                              "RnB board's infrared link"),
     )
 
 
@@ -191,6 +201,12 @@ class _Validator:
                 where = f"in [{section}]" if section else "at the top level"
                 raise self.fail(full, "is not a known setting",
                                 f"remove it or use one of the keys allowed {where}: {known}")
+
+    def choice(self, table: dict, key: str, choices: tuple, *, default: str, hint: str) -> str:
+        value = table.get(self._leaf(key), default)
+        if value not in choices:
+            raise self.fail(key, f"is {value!r}", f"use one of {', '.join(map(repr, choices))} ({hint})")
+        return value
 
     def table(self, data: dict, name: str, required: bool = False) -> dict:
         if name not in data:

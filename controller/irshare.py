@@ -30,17 +30,18 @@ MAC, malformed, not a fragment of a table), and the exchanges begun, completed a
 from __future__ import annotations
 
 import logging
+import math
 import time
 from dataclasses import asdict, dataclass
 
 import numpy as np
 
 from kobot.controller import irlink
-from kobot.controller.config import check_swarm_key
+from kobot.controller.config import SHARINGS, check_swarm_key
+from kobot.controller.robot import DEFAULT_SHARE_WINDOW_S
 
 log = logging.getLogger(__name__)
 
-SHARINGS = ("wifi", "ir")
 #: frame types beyond irlink.TYPE_Q_TABLE (1): an acknowledgement, payload [to, table tag]
 TYPE_Q_TABLE_ACK = 2
 #: bytes in front of the encoded table: the robot the sender waits with, and the table's tag
@@ -48,6 +49,9 @@ TYPE_Q_TABLE_ACK = 2
 TABLE_HEADER_BYTES = 2
 _IR_TX_BUSY = 1 << 13          # rnb telemetry status bit (protocol/rnb.toml, ir_tx_busy)
 _MAX_INBOX_READS = 4           # the board queues 4 received frames
+#: how long after a wait starts the control loop keeps calling share_with: over Wi-Fi a few
+#: datagrams' time; over IR the whole wait (the exchange ends with it, dropped if unfinished)
+SHARE_WINDOW_S = {"wifi": DEFAULT_SHARE_WINDOW_S, "ir": math.inf}
 
 
 def check_sharing(value: str, where: str = "sharing") -> str:
@@ -122,6 +126,7 @@ class IrTableLink:
             ex = self._exchange = _Exchange(partner_id, table_message(q, partner_id, self._tag),
                                             self._tag)
             self.stats.ir_exchanges_started += 1
+            self._count_board_errors()   # the board's counters from here (a baseline the first time)
         changed = self._read_inbox(q)
         if not ex.complete or ex.ack_due:
             self._send_next()
@@ -135,6 +140,10 @@ class IrTableLink:
     def close(self) -> None:
         self._end_exchange()
         self._count_board_errors()
+
+    def ir_summary(self) -> dict:
+        """The counters as `kobot run --json` reports them."""
+        return self.stats.as_dict()
 
     # ---- receiving
     def _read_inbox(self, q) -> int:
@@ -257,3 +266,8 @@ class IrTableLink:
         if self._board_errors is not None:
             self.stats.ir_frames_failed += sum((a - b) % 256 for a, b in zip(now, self._board_errors))
         self._board_errors = now
+
+
+def ir_link(rnb, robot_id: int, key: bytes, expected_shape, clock=time.monotonic) -> IrTableLink:
+    """The robot's IR link (``sharing = "ir"``) on its RnB client."""
+    return IrTableLink(rnb, robot_id, key, expected_shape, clock=clock)

@@ -29,6 +29,7 @@ from kobot.controller.behaviours.algorithms import algorithm
 from kobot.controller.behaviours.params import BehaviourParams
 from kobot.controller.camera import Sighting
 from kobot.controller.comms import QTableLink
+from kobot.controller.irshare import SHARE_WINDOW_S, IrTableLink, check_sharing, ir_link
 from kobot.controller.persistence import StateStore
 from kobot.controller.robot import (
     DEFAULT_LINK_GRACE_S,
@@ -99,7 +100,9 @@ class EmulatedRunResult:
                            "save_failures": r["save_failures"],
                            "board_resets": r["board_resets"],
                            "reconfigurations": r["reconfigurations"],
-                           "reconnects": r["reconnects"]} for r in self.robot_stats]
+                           "reconnects": r["reconnects"],
+                           **{k: v for k, v in r.items() if k.startswith("ir_")}}
+                          for r in self.robot_stats]
         if self.failed_robots:
             d["failed_robots"] = {str(k): v for k, v in self.failed_robots.items()}
         if self.unsaved_robots:
@@ -179,7 +182,7 @@ def run_emulated(algo: str, n_robots: int, *, world=None, params: BehaviourParam
                  on_cycle: Callable[[object, list], None] | None = None,
                  on_swarm: Callable[[object], None] | None = None,
                  before_start: Callable[[object], None] | None = None,
-                 boards: str = "core") -> EmulatedRunResult:
+                 boards: str = "core", sharing: str = "wifi") -> EmulatedRunResult:
     """Run ``n_robots`` controllers of ``algo`` for ``duration_s`` virtual seconds.
 
     ``world``: a WorldConfig (default: the emulator's, the lab's arena and cue of
@@ -197,10 +200,13 @@ def run_emulated(algo: str, n_robots: int, *, world=None, params: BehaviourParam
     ``on_swarm(swarm)`` sees the emulated swarm before the first cycle (the benchmark
     instruments it); ``before_start(swarm)`` runs before the controllers start (e.g. to
     configure the boards: what they hold then is what a reset board gets back).
+    ``sharing``: how SRLA's robots swap tables, "wifi" (UDP on loopback) or "ir" (each robot's
+    emulated RnB board, kobot.controller.irshare).
     """
     from kobot.emulator.swarm import EmulatedSwarm
 
     spec = algorithm(algo)
+    check_sharing(sharing)
     ticks_per_cycle, world, params = _checked_setup(n_robots, duration_s, nas_period_s,
                                                     period_s, world, params)
     landmark_ids = [lm.aruco_id for lm in world.landmark_list()]
@@ -218,7 +224,8 @@ def run_emulated(algo: str, n_robots: int, *, world=None, params: BehaviourParam
     with ExitStack() as stack:
         controllers, links = _make_controllers(
             stack, swarm, lag, stamp, key, keyed, spec, algo, params, seed, landmark_ids,
-            state_dir, save_every_updates, log_dir, period_s, max_failed_cycles, link_grace_s)
+            state_dir, save_every_updates, log_dir, period_s, max_failed_cycles, link_grace_s,
+            sharing)
         truth = _truth_log(stack, log_dir, world, wall_start, swarm)
         for link in links:  # loopback: every robot sends to every other robot's port
             link.destinations = [other.address for other in links if other is not link]
@@ -239,7 +246,7 @@ def run_emulated(algo: str, n_robots: int, *, world=None, params: BehaviourParam
 
 def _make_controllers(stack, swarm, lag, stamp, key, keyed, spec, algo, params, seed,
                       landmark_ids, state_dir, save_every_updates, log_dir, period_s,
-                      max_failed_cycles, link_grace_s):
+                      max_failed_cycles, link_grace_s, sharing="wifi"):
     """One RobotController per emulated robot, on its virtual bus and clock, with its Q-table
     link (SRLA), state file and log; returns them and the links."""
     controllers = []
@@ -249,16 +256,21 @@ def _make_controllers(stack, swarm, lag, stamp, key, keyed, spec, algo, params, 
         transport = SMBusTransport(robot.bus)
         # the link's rate limits count virtual seconds: the run goes faster than real time,
         # and every emulated robot shares the loopback address
-        link = None if not spec.shares else stack.enter_context(QTableLink(
-            robot.robot_id, key, port=0, bind_address=LOOPBACK,
-            expected_shape=params.new_q_table().shape, clock=lag.clock(robot.index)))
-        links += [link] if link is not None else []
+        clock = lag.clock(robot.index)
+        rnb = RnbClient(transport, clock=clock)
+        link = None
+        if spec.shares and sharing == "ir":   # the RnB board's IR outbox and inbox
+            link = ir_link(rnb, robot.robot_id, key, params.new_q_table().shape, clock=clock)
+        elif spec.shares:
+            link = stack.enter_context(QTableLink(
+                robot.robot_id, key, port=0, bind_address=LOOPBACK,
+                expected_shape=params.new_q_table().shape, clock=clock))
+            links.append(link)
         store = _state_store(state_dir, robot, swarm, spec, algo, params, save_every_updates,
                              keyed)
         log_file = None if log_dir is None else stack.enter_context(_open_log(log_dir, robot))
-        clock = lag.clock(robot.index)
         controllers.append(RobotController(
-            LlcClient(transport, clock=clock), RnbClient(transport, clock=clock), algo=algo,
+            LlcClient(transport, clock=clock), rnb, algo=algo, share_window_s=SHARE_WINDOW_S[sharing],
             robot_id=robot.robot_id, params=params, seed=seed, camera=EmulatedCamera(robot),
             landmark_ids=landmark_ids, link=link, store=store, log_file=log_file,
             period_s=period_s, max_failed_cycles=max_failed_cycles,
@@ -393,11 +405,18 @@ def _shut_down(controllers, result) -> None:
             result.unsaved_robots.append(c.robot_id)
 
 
+def _link_stats(link) -> dict:
+    """A robot's link counters: the IR link's (ir_tables_sent, ...) or the UDP link's."""
+    if isinstance(link, IrTableLink):
+        return {"udp": {}, **link.ir_summary()}
+    return {"udp": link.stats.as_dict() if link is not None else {}}
+
+
 def _record_stats(result, swarm, controllers) -> None:
     result.robot_stats = [dict(robot_id=c.robot_id, cycles_ok=c.stats.cycles_ok,
                                cycles_failed=c.stats.failed_cycles, **asdict(c.stats),
                                bus={"llc": asdict(c.llc.stats), "rnb": asdict(c.rnb.stats)},
-                               udp=c.link.stats.as_dict() if c.link is not None else {})
+                               **_link_stats(c.link))
                           for c in controllers]
     result.faults_injected = {k: v for k, v in swarm.injector.events.items() if v}
     for kind in swarm.robots[0].bus.faults.injected:
