@@ -92,8 +92,9 @@ class SimSetup:
     start_clearance_m: float = 0.0
     #: how SRLA's tables travel: "wifi" (at once, lossless) or "ir" (sim/irshare.py)
     sharing: str = "wifi"
-    #: with sharing = "ir": probability that a bit on the infrared link is wrong
-    ir_bit_error_rate: float = 0.0
+    #: with sharing = "ir": per mark of a data frame, the probability that it is received one unit
+    #: early or late (a symbol error the CRC catches); default: the emulator's (emulator/faults.py)
+    ir_symbol_error_rate: float = IR.DEFAULT_SYMBOL_ERROR_RATE
 
     def __post_init__(self) -> None:
         algo_code(self.algo)  # raises with the list of valid names

@@ -14,8 +14,10 @@ merge their tables at once and without loss (:func:`kobot.sim.engine.share`). Wi
   partner's, each frame costing the listen-before-talk idle time plus its airtime at the link's
   guaranteed rate (``irlink.frame_airtime_s``, worst case), so the time of an exchange is
   ``irlink.transfer_time_s`` of each table;
-- a frame is lost with the frame-error rate of its length, ``1 - (1 - ber) ** bits``, for the
-  bit-error rate ``ir_bit_error_rate``; a lost frame is sent again;
+- a frame is lost with the frame-error rate of its length, ``1 - (1 - p) ** marks``, for the
+  per-mark symbol error rate ``ir_symbol_error_rate`` (default: the emulator's fault rate of the
+  same name, kobot.emulator.faults, 1e-4) and the frame's marks in irlink's line code; a lost
+  frame is sent again;
 - time on the link counts only while each robot sees the other in one of its RnB sectors, as
   the world reports them (range, bearing sector and the nearest-object-per-sector occlusion of
   kobot.world.sensors); a frame in flight when the partner drops out of sight is lost;
@@ -47,8 +49,11 @@ from kobot.controller.behaviours.layout import CMD_PARTNER_ID, CMD_SHARE, CMD_WA
 from kobot.controller.behaviours.srla import may_merge
 from kobot.controller.irshare import SHARINGS, TABLE_HEADER_BYTES
 from kobot.controller.jit import jitable
+from kobot.emulator.faults import FaultConfig
 from kobot.world.layout import S_RNB_ID
 
+#: the emulator's default per-mark symbol error rate of the IR data link (one source)
+DEFAULT_SYMBOL_ERROR_RATE = FaultConfig().ir_symbol_error_rate
 SHARING_NAMES = SHARINGS   # the robot's names (kobot.controller.irshare)
 SHARING_WIFI = 0
 SHARING_IR = 1
@@ -96,17 +101,24 @@ def sharing_code(name: str) -> int:
     return SHARING_NAMES.index(name)
 
 
-def frame_error_rate(payload_bytes: int, bit_error_rate: float) -> float:
-    """Probability that a frame of payload_bytes (plus the frame's overhead) has a bit error."""
-    bits = 8 * (payload_bytes + irlink.RNB_IR_LINK.frame_overhead_bytes)
-    return -math.expm1(bits * math.log1p(-bit_error_rate)) if bit_error_rate < 1 else 1.0
+def frame_marks(payload_bytes: int, link: irlink.IrLinkParams = irlink.RNB_IR_LINK) -> int:
+    """Marks of a frame with payload_bytes in irlink's line code (start mark, one per symbol, stop)."""
+    return (len(irlink.frame_durations_us(bytes(payload_bytes + link.frame_overhead_bytes),
+                                          link)) + 1) // 2
 
 
-def link_params(sharing: str, bit_error_rate: float = 0.0,
+def frame_error_rate(payload_bytes: int, symbol_error_rate: float) -> float:
+    """Probability that at least one mark of the frame is received off by a unit (the frame is
+    then refused by its CRC)."""
+    marks = frame_marks(payload_bytes)
+    return -math.expm1(marks * math.log1p(-symbol_error_rate)) if symbol_error_rate < 1 else 1.0
+
+
+def link_params(sharing: str, symbol_error_rate: float = 0.0,
                 link: irlink.IrLinkParams = irlink.RNB_IR_LINK) -> np.ndarray:
     """The float array the compiled loop reads, from kobot.controller.irlink (the one source)."""
-    if not (0.0 <= bit_error_rate < 1.0 and math.isfinite(bit_error_rate)):
-        raise ValueError(f"ir_bit_error_rate must be in [0, 1), got {bit_error_rate!r}")
+    if not (0.0 <= symbol_error_rate < 1.0 and math.isfinite(symbol_error_rate)):
+        raise ValueError(f"ir_symbol_error_rate must be in [0, 1), got {symbol_error_rate!r}")
     p = np.zeros(IRP_SIZE)
     p[IRP_SHARING] = sharing_code(sharing)
     p[IRP_BITS] = IR_BITS
@@ -116,7 +128,7 @@ def link_params(sharing: str, bit_error_rate: float = 0.0,
     for b in range(irlink.MAX_PAYLOAD_BYTES + 1):
         p[IRP_FRAME_S + b] = (link.lbt_idle_t * link.t_s
                               + irlink.frame_airtime_s(b, link, worst_case=True))
-        p[IRP_FER + b] = frame_error_rate(b, bit_error_rate)
+        p[IRP_FER + b] = frame_error_rate(b, symbol_error_rate)
     return p
 
 
@@ -135,7 +147,7 @@ def new_ir_state(n_trials: int, n_robots: int) -> np.ndarray:
 def check_setup(setup) -> None:
     """A SimSetup's sharing options (called from SimSetup.__post_init__)."""
     sharing_code(setup.sharing)
-    link_params(setup.sharing, setup.ir_bit_error_rate)  # the rate's range
+    link_params(setup.sharing, setup.ir_symbol_error_rate)  # the rate's range
     if setup.sharing == "ir" and setup.behaviour_params.sharing_rule != "pair-max-at-wait":
         raise ValueError(f"sharing = 'ir' carries the thesis' pair exchange only; the profile's "
                          f"sharing_rule is {setup.behaviour_params.sharing_rule!r} (use "
@@ -160,7 +172,7 @@ class IrRun:
     @classmethod
     def new(cls, setup, seed: int, trial_ids, q_shape) -> IrRun:
         n_trials, n = int(q_shape[0]), int(q_shape[1])
-        params = link_params(setup.sharing, setup.ir_bit_error_rate)
+        params = link_params(setup.sharing, setup.ir_symbol_error_rate)
         active = setup.sharing == "ir"
         snap = np.full(q_shape if active else (n_trials, 1, 1, 1), np.nan)
         gens = [ir_generator(seed, int(k)) for k in trial_ids] if active else []

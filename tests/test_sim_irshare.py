@@ -64,10 +64,10 @@ def _pair(n=2):
     return ct, sense
 
 
-def _exchange(q0, q1, *, ber=0.0, dt_s=0.01, max_s=60.0, blocked=lambda t: False,
+def _exchange(q0, q1, *, ser=0.0, dt_s=0.01, max_s=60.0, blocked=lambda t: False,
               wait_s=math.inf, seed=0):
     """Drive ir_share_step for one pair; returns (time of completion or None, counters, q)."""
-    irp = IR.link_params("ir", ber)
+    irp = IR.link_params("ir", ser)
     qt = np.stack([q0, q1]).copy()
     snap = np.full_like(qt, np.nan)
     irs = IR.new_ir_state(1, 2)[0]
@@ -131,22 +131,22 @@ def test_an_exchange_that_outlasts_the_wait_is_dropped_and_counted():
     np.testing.assert_array_equal(np.isnan(qt[0]), np.isnan(q0))
 
 
-def test_bit_errors_cost_retransmissions_at_the_frame_error_rate():
+def test_symbol_errors_cost_retransmissions_at_the_frame_error_rate():
     q0, q1 = _table(1.0, 7), _table(1.0, 8)
     sent = failed = 0
     for seed in range(40):
-        _, irc, _ = _exchange(q0, q1, ber=2e-3, seed=seed, dt_s=0.05)
+        _, irc, _ = _exchange(q0, q1, ser=3e-3, seed=seed, dt_s=0.05)
         sent += irc[IR.IRC_FRAMES_SENT]
         failed += irc[IR.IRC_FRAMES_FAILED]
-    fer = IR.frame_error_rate(48, 2e-3)          # full frames: 48 B of payload
-    assert 0.4 < fer < 0.7
+    fer = IR.frame_error_rate(48, 3e-3)          # full frames: 48 B of payload, 234 marks
+    assert IR.frame_marks(48) == 234 and 0.4 < fer < 0.6
     rate = failed / sent
     se = math.sqrt(fer * (1 - fer) / sent)
     assert abs(rate - fer) < 4 * se + 0.05       # the last frames of a table are shorter
 
 
 def test_sharing_over_ir_is_identical_in_both_engines_and_merges_later_than_wifi():
-    setup = SHORT.with_(ir_bit_error_rate=1e-3)
+    setup = SHORT.with_(ir_symbol_error_rate=1e-3)
     a = simulate(setup, 2, seed=3, engine="python")
     b = simulate(setup, 2, seed=3, engine="numba")
     np.testing.assert_array_equal(a.nas, b.nas)
@@ -173,6 +173,14 @@ def test_an_ir_run_split_over_workers_or_resumed_is_the_same_run():
     np.testing.assert_array_equal(whole.nas[1], one.nas[0])
 
 
+def test_the_default_frame_loss_is_the_emulators_fault_rate():
+    from kobot.emulator.faults import FaultConfig
+
+    assert SHORT.ir_symbol_error_rate == FaultConfig().ir_symbol_error_rate
+    marks = sum(1 for k, _ in enumerate(irlink.frame_durations_us(bytes(58))) if k % 2 == 0)
+    assert IR.frame_error_rate(48, 1e-4) == pytest.approx(1 - (1 - 1e-4) ** marks)
+
+
 def test_wifi_runs_draw_nothing_for_the_link():
     wifi = simulate(SHORT.with_(sharing="wifi"), 1, seed=2)
     assert wifi.ir_counts is None
@@ -186,8 +194,8 @@ def test_the_robot_the_simulator_and_experiment_files_know_the_same_sharings():
 def test_bad_sharing_options_are_refused_with_what_to_do():
     with pytest.raises(ValueError, match="sharing must be one of wifi, ir"):
         SHORT.with_(sharing="radio")
-    with pytest.raises(ValueError, match="ir_bit_error_rate"):
-        SHORT.with_(ir_bit_error_rate=1.5)
+    with pytest.raises(ValueError, match="ir_symbol_error_rate"):
+        SHORT.with_(ir_symbol_error_rate=1.5)
     bp = SHORT.behaviour_params
     with pytest.raises(ValueError, match="pair-max-at-wait"):
         SHORT.with_(behaviour=bp.replace(sharing_rule="cue-max-all"))
