@@ -215,3 +215,41 @@ def test_an_emulated_ir_run_reports_the_links_counters_per_robot(capsys):
     out = json.loads(capsys.readouterr().out)
     for r in out["per_robot"]:
         assert {"ir_tables_sent", "ir_tables_received", "ir_frames_failed"} <= set(r)
+
+
+def test_two_emulated_robots_that_meet_on_the_cue_swap_tables_over_their_rnb_boards(tmp_path):
+    """The full stack (issue 26): controllers, the generated client, the RnB firmware cores with
+    their IR framing, and the emulator's link between the boards, in virtual time."""
+    import json
+
+    from kobot.emulator.emulated_run import run_emulated
+
+    result = run_emulated("srla", 2, duration_s=300.0, seed=0, log_dir=tmp_path, sharing="ir")
+    by_id = {r["robot_id"]: r for r in result.robot_stats}
+    assert set(by_id) == {1, 2}
+    for r in by_id.values():
+        assert r["ir_tables_received"] >= 1 and r["ir_tables_sent"] >= 1
+        assert r["ir_exchanges_completed"] >= 1
+        assert r["udp"] == {}                       # nothing went over UDP
+    # the cycle logs: a table merged while waiting with the other robot, no sooner after the
+    # pair's wait began (the earlier robot's first cycle of it) than one frame's airtime
+    starts, merges = {1: [], 2: []}, []
+    for robot_id, other in ((1, 2), (2, 1)):
+        was = False
+        for line in (tmp_path / f"robot-{robot_id}.jsonl").read_text().splitlines():
+            d = json.loads(line)
+            if not d.get("ok"):
+                continue   # the log's header line, or a failed cycle
+            with_other = d["waiting"] and d["partner"] == other
+            if with_other and not was:
+                starts[robot_id].append(d["t_s"])
+            if with_other and d["merged_entries"] > 0:
+                merges.append((robot_id, other, d["t_s"]))
+            was = with_other
+    assert merges
+    shortest = irlink.frame_airtime_s(0, frame=bytes(irlink.RNB_IR_LINK.frame_overhead_bytes))
+    for robot_id, other, t in merges:
+        began = max(s for s in starts[robot_id] if s <= t)
+        theirs = [s for s in starts[other] if s <= t]
+        began = min([began] + theirs[-1:])
+        assert t - began >= shortest
