@@ -23,9 +23,11 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from kobot.controller.behaviours.dispatch import algo_code, behaviour_step, uses_q_table
+from kobot.controller.behaviours.epsilon import keep_smaller_epsilon
 from kobot.controller.behaviours.layout import (
     ALGO_NAMES,
     ALGO_SHARES,
+    CMD_AIMED,
     CMD_OMEGA_RAD_S,
     CMD_PARTNER_ID,
     CMD_SHARE,
@@ -64,7 +66,7 @@ from kobot.controller.behaviours.state import new_state
 from kobot.controller.jit import hot_jitable, jitable
 from kobot.sim import irshare as IR
 from kobot.world import engine as W
-from kobot.world.config import WorldConfig
+from kobot.world.config import P_UNWRAPPED_AIM_HEADINGS, WorldConfig
 
 # the float arrays one chunk of random draws may take, so 1000 trials x 20 robots stay small
 _CHUNK_FLOATS = 4_000_000
@@ -280,9 +282,10 @@ def share_on_cue(qt, ct):
 
 
 @jitable
-def share_at_meetings(qt, ct):
+def share_at_meetings(bparams, qt, ct, st):
     """SRLA exchange of the reference simulator's talk at 03d9b2e: every pair that met this step
-    averages its two tables (each pair once). Returns the number of pairs."""
+    averages its two tables (each pair once) and both keep the smaller epsilon (st: the trial's
+    behaviour states). Returns the number of pairs."""
     n = ct.shape[0]
     pairs = 0
     for i in range(n):
@@ -294,18 +297,19 @@ def share_at_meetings(qt, ct):
         if ct[j, CMD_SHARE] == 1.0 and int(ct[j, CMD_PARTNER_ID]) == i and j < i:
             continue  # both reported the meeting: the pair was averaged at j
         average_q(qt[i], qt[j])
+        keep_smaller_epsilon(bparams, st[i], st[j])
         pairs += 1
     return pairs
 
 
 @jitable
-def share(bparams, qt, ct):
+def share(bparams, qt, ct, st):
     """The SRLA exchange of one trial and step under the profile's sharing rule."""
     rule = int(bparams[PARAM_SHARING_RULE])
     if rule == SHARE_CUE_MAX_ALL:
         return share_on_cue(qt, ct)
     if rule == SHARE_MEET_AVERAGE:
-        return share_at_meetings(qt, ct)
+        return share_at_meetings(bparams, qt, ct, st)
     return share_q_tables(qt, ct)
 
 
@@ -326,6 +330,7 @@ def run_steps(algo, wparams, bparams, world, sense, obs, state, q, cmd, v_left, 
     n_steps = rand.shape[1]
     n_trials = world.shape[0]
     n = world.shape[2]
+    aims_seen = wparams[P_UNWRAPPED_AIM_HEADINGS] != 0.0  # the world reads CMD_AIMED
     # Trials never interact, so each runs all its steps before the next starts: one trial's
     # arrays stay in the cache for the whole chunk.
     for t in range(n_trials):
@@ -344,13 +349,15 @@ def run_steps(algo, wparams, bparams, world, sense, obs, state, q, cmd, v_left, 
                 vl, vr = W.tracks_from_unicycle(wparams, c[CMD_V_M_S], c[CMD_OMEGA_RAD_S])
                 v_left[t, i] = vl
                 v_right[t, i] = vr
+                if aims_seen:
+                    st[i, W.S_AIMED] = c[CMD_AIMED]
             sent_back[t] += W.step_trial(wparams, wt, v_left[t], v_right[t], dt_s, ntr, st)
             if ALGO_SHARES[algo]:
                 if irp[IR.IRP_SHARING] == IR.SHARING_IR:
                     merges[t] += IR.ir_share_step(irp, q[t], qsnap[t], cmd[t], st, irs[t], irc[t],
                                                   ir_rand[t, s], dt_s)
                 else:
-                    merges[t] += share(bparams, q[t], cmd[t])
+                    merges[t] += share(bparams, q[t], cmd[t], state[t])
             if slot >= 0:
                 nas[t, slot] = W.nas_trial(wparams, wt)
 
