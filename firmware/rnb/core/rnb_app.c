@@ -110,7 +110,9 @@ static int data_link_poll(rnb_app_t *app, uint32_t now_us, int id_busy)
         if (sender >= 0)
             rnb_sectors_heard(&app->sectors, k, (uint8_t)sender, app->own_id, app_ms(app, now_us));
     }
-    int id_on_air = (int32_t)(now_us - app->burst_until_us) < 0;
+    /* The emitter finishes a burst within a unit T of its nominal end: a guard keeps a data
+     * frame from being refused by a still-playing emitter. */
+    int id_on_air = (int32_t)(now_us - (app->burst_until_us + RNB_IR_BLANK_GUARD_US)) < 0;
     switch (rnb_link_poll_tx(l, now_us, id_busy, id_on_air, app->emitter_enable)) {
     case RNB_LINK_START:
         blank_id_decoders(app, l->tx.on_air_until_us + RNB_IR_BLANK_GUARD_US);
@@ -137,7 +139,9 @@ int rnb_app_ir_poll(rnb_app_t *app, uint32_t now_us)
         return data;
     app->tx.enabled = app->emitter_enable;
     /* Own data frame on air: the ID schedule sees a busy channel and skips its slot. */
-    busy |= rnb_link_rx_busy(&app->link) || rnb_link_on_air(&app->link);
+    /* ... and the same guard after a data frame, own or aborted, before an ID burst */
+    int data_recent = (int32_t)(now_us - (app->link.tx.on_air_until_us + RNB_IR_BLANK_GUARD_US)) < 0;
+    busy |= rnb_link_rx_busy(&app->link) || rnb_link_on_air(&app->link) || data_recent;
     if (!rnb_ir_tx_poll(&app->tx, now_us, busy))
         return RNB_APP_IR_NONE;
     rnb_link_id_sent(&app->link);

@@ -289,6 +289,7 @@ static void pop(rnb_ird_tx_t *tx)
 static rnb_ird_tx_event_t on_air(rnb_ird_tx_t *tx, uint32_t now_us)
 {
     if (tx->collided) {
+        tx->on_air_until_us = now_us; /* the carrier stops now */
         if (tx->attempts >= RNB_IRD_MAX_ATTEMPTS) {
             pop(tx);
             tx->cw = RNB_IRD_CW_MIN;
