@@ -175,3 +175,15 @@ def test_a_frame_heard_is_read_from_the_inbox_and_checks_out_with_the_key(lib):
         assert client.read_ir_inbox().ir_rx_tag == 0
     finally:
         lib.rnb_sim_free(sim.h)
+
+
+def test_the_client_refuses_a_frame_that_does_not_fit_before_the_bus_is_touched():
+    class NoBus:
+        def __getattr__(self, name):
+            raise AssertionError("the bus was touched")
+
+    client = RnbClient(NoBus())
+    with pytest.raises(ValueError, match="0..48 payload bytes and a 4-byte MAC"):
+        client.ir_send(L.TYPE_Q_TABLE, 1, bytes(49), bytes(4))
+    with pytest.raises(ValueError, match="4-byte MAC"):
+        client.ir_send(L.TYPE_Q_TABLE, 1, b"x", bytes(3))
