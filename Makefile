@@ -7,7 +7,9 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 KOBOT  := $(VENV)/bin/kobot
 STAMP  := $(VENV)/.installed-dev
-# `make demo` installs only the demo extra (a full dev install, when there is one, covers it)
+# `make demo` installs only the demo extra (a full dev install, when there is one, covers it),
+# without byte-compiling every module of numpy, numba and matplotlib (7 s of CPU for 1 500
+# files here): Python compiles the ones the demo imports as it imports them
 DEMO_STAMP := $(VENV)/.installed-demo
 
 # OS packages (ARM cross toolchain, QEMU for the Cortex-M3 test images, clang and the libFuzzer
@@ -93,7 +95,7 @@ $(DEMO_STAMP): pyproject.toml setup.py | $(PY)
 	  echo "make demo: the dev install in $(VENV) has what the demo needs"; else \
 	  echo "make demo: installing what the demo needs (numpy, numba, matplotlib, smbus2) and" \
 	       "building the emulated boards into $(VENV) (about a minute, once)"; \
-	  $(PY) -m pip install -q -e '.[demo]' || exit 1; fi
+	  $(PY) -m pip install -q --no-compile -e '.[demo]' || exit 1; fi
 	@touch $@
 
 demo: $(DEMO_STAMP)
