@@ -24,7 +24,9 @@ An exchange, on the same meeting rule as over Wi-Fi (srla.may_merge):
 Counters (``IrLinkStats``): ``ir_tables_sent`` (own tables the partner acknowledged),
 ``ir_tables_received`` (partner tables merged), ``ir_frames_failed`` (frames the board heard
 broken: its err_ir_crc and err_ir_collision counters over the run; plus frames refused here: bad
-MAC, malformed, not a fragment of a table), and the exchanges begun, completed and dropped.
+MAC, malformed, not a fragment of a table), and the exchanges begun, completed, dropped and
+unanswered (the partner never sent a frame of an exchange with this robot: it was not waiting with
+it, so there was no exchange to drop).
 """
 
 from __future__ import annotations
@@ -76,6 +78,8 @@ class IrLinkStats:
     ir_exchanges_started: int = 0
     ir_exchanges_completed: int = 0
     ir_exchanges_dropped: int = 0
+    #: waits in which the partner never answered (no frame of its exchange with us): no exchange
+    ir_exchanges_unanswered: int = 0
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -92,6 +96,7 @@ class _Exchange:
         self.part_count: int | None = None
         self.received_tag: int | None = None  # the tag of the partner's table we merged
         self.ack_due = False
+        self.answered = False                 # a frame of the partner's exchange with us came
 
     @property
     def complete(self) -> bool:
@@ -176,6 +181,7 @@ class IrTableLink:
         if frame.type == TYPE_Q_TABLE_ACK:
             if len(frame.payload) == 2 and frame.payload[0] == self.robot_id \
                     and frame.payload[1] == ex.tag and not ex.acked:
+                ex.answered = True
                 ex.acked = True
                 self.stats.ir_tables_sent += 1
                 self._note_complete()
@@ -207,6 +213,7 @@ class IrTableLink:
             return 0
         if not may_merge(self.robot_id, True, ex.partner_id, ex.partner_id, True, message[0]):
             return 0        # the partner waits with another robot
+        ex.answered = True
         ex.ack_due = True   # acknowledged for every copy, in case an acknowledgement was lost
         if ex.received_tag is not None:
             return 0        # merged already
@@ -248,7 +255,9 @@ class IrTableLink:
         ex = self._exchange
         if ex is None:
             return
-        if not ex.complete:
+        if not ex.complete and not ex.answered:
+            self.stats.ir_exchanges_unanswered += 1   # the partner was not waiting with us
+        elif not ex.complete:
             self.stats.ir_exchanges_dropped += 1
             log.info("robot %d: IR exchange with %d dropped (wait over: own table %s, theirs %s)",
                      self.robot_id, ex.partner_id, "across" if ex.acked else "not across",
