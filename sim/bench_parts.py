@@ -11,8 +11,8 @@ those snapshots:
   it is that part's cost): copying the state (the harness' own overhead, subtracted), ``move``,
   the contact solver ``resolve`` (with the RnB robot-robot pass), ``odometry``, ``sense_own``
   (floor, walls, camera, noise);
-- ``behaviour``: fill_observation + behaviour_step + tracks_from_unicycle for every robot of
-  the recorded step, on copies of its behaviour state;
+- ``behaviour``: observe (the step's time and odometry into the sensor record) + behaviour_step
+  + tracks_from_unicycle for every robot of the recorded step, on copies of its behaviour state;
 - ``rest``: run_steps minus the world step and the behaviour (the SRLA exchange, NAS, the loop).
 
 Figures are the minimum over ``repeats`` (the least disturbed run on a shared machine).
@@ -68,7 +68,7 @@ def _stage_world(level, params, worlds, senses, vls, vrs, noises, scratch_w, scr
 
 
 @hot_jitable
-def _stage_behaviour(level, algo, params, bparams, worlds, senses, obs, states, qs, rands,
+def _stage_behaviour(level, algo, params, bparams, worlds, senses, states, qs, rands,
                     scratch_state, cmd, reps, t_s, dt_s):
     n_snap = worlds.shape[0]
     acc = 0.0
@@ -81,9 +81,9 @@ def _stage_behaviour(level, algo, params, bparams, worlds, senses, obs, states, 
                     src = states[s, t, i]
                     for k in range(src.shape[0]):
                         scratch_state[k] = src[k]
-                    o = obs[i]
+                    o = st[i]
                     if level >= 1:
-                        E.fill_observation(o, wt, st, i, t_s[s], dt_s)
+                        E.observe(o, wt, i, t_s[s], dt_s)
                     if level >= 2:
                         behaviour_step(algo, scratch_state, qs[s, t, i], bparams, o, rands[s, t, i],
                                        cmd)
@@ -115,27 +115,27 @@ def stage_world_4(params, worlds, senses, vls, vrs, noises, scratch_w, scratch_s
     return _stage_world(4, params, worlds, senses, vls, vrs, noises, scratch_w, scratch_s, reps, dt_s)
 
 
-def stage_behaviour_0(algo, params, bparams, worlds, senses, obs, states, qs, rands, scratch_state,
+def stage_behaviour_0(algo, params, bparams, worlds, senses, states, qs, rands, scratch_state,
                       cmd, reps, t_s, dt_s):
-    return _stage_behaviour(0, algo, params, bparams, worlds, senses, obs, states, qs, rands,
+    return _stage_behaviour(0, algo, params, bparams, worlds, senses, states, qs, rands,
                             scratch_state, cmd, reps, t_s, dt_s)
 
 
-def stage_behaviour_1(algo, params, bparams, worlds, senses, obs, states, qs, rands, scratch_state,
+def stage_behaviour_1(algo, params, bparams, worlds, senses, states, qs, rands, scratch_state,
                       cmd, reps, t_s, dt_s):
-    return _stage_behaviour(1, algo, params, bparams, worlds, senses, obs, states, qs, rands,
+    return _stage_behaviour(1, algo, params, bparams, worlds, senses, states, qs, rands,
                             scratch_state, cmd, reps, t_s, dt_s)
 
 
-def stage_behaviour_2(algo, params, bparams, worlds, senses, obs, states, qs, rands, scratch_state,
+def stage_behaviour_2(algo, params, bparams, worlds, senses, states, qs, rands, scratch_state,
                       cmd, reps, t_s, dt_s):
-    return _stage_behaviour(2, algo, params, bparams, worlds, senses, obs, states, qs, rands,
+    return _stage_behaviour(2, algo, params, bparams, worlds, senses, states, qs, rands,
                             scratch_state, cmd, reps, t_s, dt_s)
 
 
-def stage_behaviour_3(algo, params, bparams, worlds, senses, obs, states, qs, rands, scratch_state,
+def stage_behaviour_3(algo, params, bparams, worlds, senses, states, qs, rands, scratch_state,
                       cmd, reps, t_s, dt_s):
-    return _stage_behaviour(3, algo, params, bparams, worlds, senses, obs, states, qs, rands,
+    return _stage_behaviour(3, algo, params, bparams, worlds, senses, states, qs, rands,
                             scratch_state, cmd, reps, t_s, dt_s)
 
 
@@ -148,7 +148,7 @@ def _compiled(func):
         from kobot.world.jit import compile_with_dependencies
 
         _COMPILED[func.__name__] = compile_with_dependencies(
-            func, [behaviours, W, E, *W.jit_dependencies()], _nrt=False)
+            func, [behaviours, W, E, E.exchange, *W.jit_dependencies()], _nrt=False)
     return _COMPILED[func.__name__]
 
 
@@ -159,7 +159,7 @@ def record(setup, trials: int, seed: int, every_steps: int, n_snapshots: int, re
     real = E.compiled_run_steps()
 
     def recording(*args):
-        (_algo, _wparams, _bparams, world, sense, _obs, state, q, cmd, _v_left, _v_right,
+        (_algo, _wparams, _bparams, world, sense, state, q, cmd, _v_left, _v_right,
          rand, noise, noisy, first, _dt_s, _slots, _nas, _merges, _sent_back) = args
         if first > 0 and first % every_steps == 0 and len(snaps) < n_snapshots:
             snaps.append({"world": world.copy(), "sense": sense.copy(), "state": state.copy(),
@@ -200,9 +200,8 @@ def _first_step_inputs(snaps, run, code, wparams, bparams, trials, n, dt_s, nois
     vls = np.zeros((len(snaps), trials, n))
     vrs = np.zeros((len(snaps), trials, n))
     for k, sn in enumerate(snaps):
-        obs = np.zeros((trials, n, E.OBS_SIZE))
         world = sn["world"].copy()
-        run(code, wparams, bparams, world, sn["sense"].copy(), obs, sn["state"].copy(),
+        run(code, wparams, bparams, world, sn["sense"].copy(), sn["state"].copy(),
             sn["q"].copy(), sn["cmd"].copy(), vls[k], vrs[k], np.ascontiguousarray(sn["rand"][:, :1]),
             np.ascontiguousarray(sn["noise"][:, :1]), noisy, sn["first"], dt_s,
             np.full(1, -1, dtype=np.int64), np.zeros((trials, 1)), np.zeros(trials, dtype=np.int64),
@@ -230,14 +229,13 @@ def measure(trials: int = 8, every_steps: int = 4096, n_snapshots: int = 24,
             state = sn["state"].copy()
             q = sn["q"].copy()
             cmd = sn["cmd"].copy()
-            obs = np.zeros((trials, n, E.OBS_SIZE))
             vl = np.zeros((trials, n))
             vr = np.zeros((trials, n))
             slots = np.full(replay_steps, -1, dtype=np.int64)
             nas = np.zeros((trials, 1))
             m = np.zeros(trials, dtype=np.int64)
             sb = np.zeros(trials, dtype=np.int64)
-            run(code, wparams, bparams, world, sense, obs, state, q, cmd, vl, vr, sn["rand"],
+            run(code, wparams, bparams, world, sense, state, q, cmd, vl, vr, sn["rand"],
                 sn["noise"], noisy, sn["first"], dt_s, slots, nas, m, sb)
 
     whole_s = _best(whole, repeats)
@@ -248,7 +246,6 @@ def measure(trials: int = 8, every_steps: int = 4096, n_snapshots: int = 24,
     sw = np.empty_like(worlds[0, 0])
     ss = np.empty_like(senses[0, 0])
     per = len(snaps) * trials * n * reps
-    obs = np.zeros((n, E.OBS_SIZE))
     s_state = np.empty(states.shape[-1])
     cmd = np.zeros(E.CMD_SIZE)
     world_fns = [_compiled(f) for f in (stage_world_0, stage_world_1, stage_world_2,
@@ -257,7 +254,7 @@ def measure(trials: int = 8, every_steps: int = 4096, n_snapshots: int = 24,
                                       stage_behaviour_3)]
     calls = ([lambda f=f: f(wparams, worlds, senses, vls, vrs, noises, sw, ss, reps, dt_s)
               for f in world_fns]
-             + [lambda f=f: f(code, wparams, bparams, worlds, senses, obs, states, qs, rands,
+             + [lambda f=f: f(code, wparams, bparams, worlds, senses, states, qs, rands,
                               s_state, cmd, reps, t_s, dt_s) for f in beh_fns])
     # every stage once per round, round after round: a change in the machine's load falls on
     # all of them alike, and the minimum over the rounds is each one's least disturbed run
@@ -275,7 +272,7 @@ def measure(trials: int = 8, every_steps: int = 4096, n_snapshots: int = 24,
         "odometry": world_ns[3] - world_ns[2],
         "sense_own": world_ns[4] - world_ns[3],
         "behaviour": beh_ns[3] - beh_ns[0],
-        "fill_observation": beh_ns[1] - beh_ns[0],
+        "observe": beh_ns[1] - beh_ns[0],
         "behaviour_step": beh_ns[2] - beh_ns[1],
         "tracks": beh_ns[3] - beh_ns[2],
     }

@@ -1,8 +1,9 @@
 """The batch simulator's core: trials x robots of one swarm behaviour on the shared world engine.
 
 Per step and trial: every robot's sensor record (refreshed by the world at the end of the
-previous step) is copied into the behaviour's observation layout, the behaviour step of
-``kobot.controller.behaviours`` decides a command, the commands drive the tracks, the world
+previous step, and laid out as the behaviour's observation) gets the step's time and the robot's
+odometry pose and goes to the behaviour step of ``kobot.controller.behaviours`` as it is (no
+copy), which decides a command; the commands drive the tracks, the world
 resolves contacts and odometry, SRLA robots that start waiting with each other merge their
 Q-tables, and the fraction of robots on the cue is sampled every ``nas_period_s``.
 
@@ -27,41 +28,23 @@ from kobot.controller.behaviours.layout import (
     ALGO_NAMES,
     ALGO_SHARES,
     CMD_OMEGA_RAD_S,
-    CMD_PARTNER_ID,
-    CMD_SHARE,
     CMD_SIZE,
     CMD_V_M_S,
-    CMD_WAITING,
-    N_RNB_SECTORS,
-    OBS_BLOCKED,
     OBS_DT_S,
-    OBS_FLOOR,
-    OBS_LM_BEARING_RAD,
-    OBS_LM_DIST_M,
-    OBS_LM_INDEX,
-    OBS_LM_NORMAL_RAD,
     OBS_ODO_THETA_RAD,
     OBS_ODO_X_M,
     OBS_ODO_Y_M,
-    OBS_RNB_CLASS,
-    OBS_RNB_ID,
-    OBS_RNB_RANGE_M,
-    OBS_SIZE,
     OBS_T_S,
-    OBS_WALL_HIT,
-    PARAM_SHARING_RULE,
     RAND_PER_STEP,
-    SHARE_CUE_MAX_ALL,
-    SHARE_MEET_AVERAGE,
     STATE_LM_CHANGES,
     STATE_MODE,
     STATE_N_UPDATES,
 )
 from kobot.controller.behaviours.params import BehaviourParams
-from kobot.controller.behaviours.qtable import average_q, copy_q, merge_q, merge_q_empty_as_zero
-from kobot.controller.behaviours.srla import may_merge
 from kobot.controller.behaviours.state import new_state
-from kobot.controller.jit import hot_jitable, jitable
+from kobot.controller.jit import hot_jitable
+from kobot.sim import exchange
+from kobot.sim.exchange import share, share_at_meetings, share_on_cue, share_q_tables
 from kobot.world import engine as W
 from kobot.world.config import WorldConfig
 
@@ -146,8 +129,7 @@ class RunState:
     steps done. Picklable, so a pool or dask worker can continue a run another process made."""
 
     world: np.ndarray
-    sense: np.ndarray
-    obs: np.ndarray
+    sense: np.ndarray            # the sensor records, which the behaviours read as observations
     state: np.ndarray
     q: np.ndarray
     cmd: np.ndarray
@@ -198,110 +180,22 @@ class SimResult:
 # the loop (plain Python in numba's subset: compiled() builds its numba twin)
 # =================================================================================================
 @hot_jitable
-def fill_observation(obs, wt, st, i, t_s, dt_s):
-    """Robot i's observation (behaviour layout) from its sensor record and odometry."""
-    obs[OBS_T_S] = t_s
-    obs[OBS_DT_S] = dt_s
-    obs[OBS_FLOOR] = st[i, W.S_FLOOR]
-    obs[OBS_LM_INDEX] = st[i, W.S_LM_INDEX]
-    obs[OBS_LM_DIST_M] = st[i, W.S_LM_DIST_M]
-    obs[OBS_LM_BEARING_RAD] = st[i, W.S_LM_BEARING_RAD]
-    obs[OBS_LM_NORMAL_RAD] = st[i, W.S_LM_NORMAL_RAD]
+def observe(o, wt, i, t_s, dt_s):
+    """Complete robot i's sensor record o (the world wrote the rest) into its observation:
+    the step's time and the robot's odometry pose."""
+    o[OBS_T_S] = t_s
+    o[OBS_DT_S] = dt_s
     ox, oy, oth = W.odometry_pose(wt, i)
-    obs[OBS_ODO_X_M] = ox
-    obs[OBS_ODO_Y_M] = oy
-    obs[OBS_ODO_THETA_RAD] = oth
-    for k in range(N_RNB_SECTORS):
-        obs[OBS_RNB_RANGE_M + k] = st[i, W.S_RNB_RANGE_M + k]
-        obs[OBS_RNB_CLASS + k] = st[i, W.S_RNB_CLASS + k]
-        obs[OBS_RNB_ID + k] = st[i, W.S_RNB_ID + k]
-    obs[OBS_BLOCKED] = st[i, W.S_BLOCKED]
-    obs[OBS_WALL_HIT] = st[i, W.S_WALL_HIT]
+    o[OBS_ODO_X_M] = ox
+    o[OBS_ODO_Y_M] = oy
+    o[OBS_ODO_THETA_RAD] = oth
 
 
-@jitable
-def share_q_tables(qt, ct):
-    """SRLA exchange in one trial: a robot that starts waiting with a partner who is waiting with
-    it merges tables with it (both ways, so both end with the entry-wise max). Returns the number
-    of exchanges."""
-    n = ct.shape[0]
-    exchanges = 0
-    for i in range(n):
-        if ct[i, CMD_SHARE] != 1.0:
-            continue  # the common case, answered before anything else is read
-        j = int(ct[i, CMD_PARTNER_ID])
-        if j < 0 or j >= n or j == i:
-            continue
-        if not may_merge(i, ct[i, CMD_SHARE] == 1.0, j, j, ct[j, CMD_WAITING] == 1.0,
-                         int(ct[j, CMD_PARTNER_ID])):
-            continue
-        if ct[j, CMD_SHARE] == 1.0 and j < i:
-            continue  # both started this step: the pair was handled at j
-        merge_q(qt[i], qt[j])
-        merge_q(qt[j], qt[i])
-        exchanges += 1
-    return exchanges
-
-
-@jitable
-def share_on_cue(qt, ct):
-    """SRLA exchange of the reference simulator at b61e1d7 (HEADER.py talk): every robot that is
-    on the cue this step (CMD_SHARE) takes the entry-wise max of all their tables, an empty
-    entry counting as 0. Returns the number of robots whose table was pooled with others'
-    (0 when fewer than two are on the cue)."""
-    n = ct.shape[0]
-    first = -1
-    members = 0
-    for i in range(n):
-        if ct[i, CMD_SHARE] != 1.0:
-            continue
-        members += 1
-        if first < 0:
-            first = i
-        else:
-            merge_q_empty_as_zero(qt[first], qt[i])
-    if members < 2:
-        return 0
-    for i in range(first + 1, n):
-        if ct[i, CMD_SHARE] == 1.0:
-            copy_q(qt[i], qt[first])
-    return members
-
-
-@jitable
-def share_at_meetings(qt, ct):
-    """SRLA exchange of the reference simulator's talk at 03d9b2e: every pair that met this step
-    averages its two tables (each pair once). Returns the number of pairs."""
-    n = ct.shape[0]
-    pairs = 0
-    for i in range(n):
-        if ct[i, CMD_SHARE] != 1.0:
-            continue
-        j = int(ct[i, CMD_PARTNER_ID])
-        if j < 0 or j >= n or j == i:
-            continue
-        if ct[j, CMD_SHARE] == 1.0 and int(ct[j, CMD_PARTNER_ID]) == i and j < i:
-            continue  # both reported the meeting: the pair was averaged at j
-        average_q(qt[i], qt[j])
-        pairs += 1
-    return pairs
-
-
-@jitable
-def share(bparams, qt, ct):
-    """The SRLA exchange of one trial and step under the profile's sharing rule."""
-    rule = int(bparams[PARAM_SHARING_RULE])
-    if rule == SHARE_CUE_MAX_ALL:
-        return share_on_cue(qt, ct)
-    if rule == SHARE_MEET_AVERAGE:
-        return share_at_meetings(qt, ct)
-    return share_q_tables(qt, ct)
-
-
-def run_steps(algo, wparams, bparams, world, sense, obs, state, q, cmd, v_left, v_right,
+def run_steps(algo, wparams, bparams, world, sense, state, q, cmd, v_left, v_right,
               rand, noise, noise_per_step, first_step, dt_s, sample_slot, nas, merges, sent_back):
     """Advance every trial by rand.shape[0] steps. sense must hold the current readings on
-    entry (the world refreshes it at the end of every step).
+    entry (the world refreshes it at the end of every step); each robot's record is its
+    behaviour's observation.
 
     rand: (T, steps, N, RAND_PER_STEP) behaviour uniforms; noise: (T, steps or 1, N, NZ_SIZE)
     world uniforms (noise_per_step False: the single slice is reused, e.g. quiet noise). Trial
@@ -323,9 +217,9 @@ def run_steps(algo, wparams, bparams, world, sense, obs, state, q, cmd, v_left, 
             ntr = noise[t, s] if noise_per_step else noise[t, 0]
             rs = rand[t, s]
             for i in range(n):
-                o = obs[t, i]
+                o = st[i]
                 c = cmd[t, i]
-                fill_observation(o, wt, st, i, t_s, dt_s)
+                observe(o, wt, i, t_s, dt_s)
                 behaviour_step(algo, state[t, i], q[t, i], bparams, o, rs[i], c)
                 vl, vr = W.tracks_from_unicycle(wparams, c[CMD_V_M_S], c[CMD_OMEGA_RAD_S])
                 v_left[t, i] = vl
@@ -351,7 +245,7 @@ def compiled_run_steps():
         # atomic refcount updates around every call that passes an array view cost more than
         # the behaviour itself (measured: 6x slower with them).
         _RUN_STEPS_COMPILED = compile_with_dependencies(
-            run_steps, [behaviours, W, *W.jit_dependencies()], _nrt=False)
+            run_steps, [behaviours, exchange, W, *W.jit_dependencies()], _nrt=False)
     return _RUN_STEPS_COMPILED
 
 
@@ -391,132 +285,146 @@ def simulate(setup: SimSetup, trials, seed: int, *, engine: str = "numba",
     trial_ids = np.arange(trials) if isinstance(trials, (int, np.integer)) else np.asarray(trials)
     if trial_ids.ndim != 1 or trial_ids.size == 0:
         raise ValueError("trials must be a positive count or a non-empty list of trial indices")
-    n_trials = int(trial_ids.size)
-    n = setup.n_robots
-    wcfg = setup.world
+    if trace_every_steps is not None and trace_every_steps < 1:
+        raise ValueError("trace_every_steps must be >= 1")
     bp = setup.behaviour_params
-    if bp.n_landmarks != wcfg.n_landmarks:
+    if bp.n_landmarks != setup.world.n_landmarks:
         raise ValueError(f"the behaviour expects {bp.n_landmarks} landmarks but the world has "
-                         f"{wcfg.n_landmarks}: set BehaviourParams(n_landmarks=...) to match")
-    code = algo_code(setup.algo)
-    wparams = wcfg.pack()
-    bparams = bp.to_array()
-    noisy = wcfg.needs_uniforms
-    nz_width = wcfg.noise_width
-    nas = np.full((n_trials, setup.n_samples), np.nan)
+                         f"{setup.world.n_landmarks}: set BehaviourParams(n_landmarks=...) to match")
+    nas = np.full((trial_ids.size, setup.n_samples), np.nan)
     sample_at = np.full(setup.n_steps, -1, dtype=np.int64)
     sample_at[setup.sample_steps()] = np.arange(setup.n_samples)
-    sense_fn = W.compiled().sense_world if engine == "numba" else W.sense_world
-
     if resume is not None:
         _check_resumable(resume, setup, trial_ids, seed)
-        rs = resume.run_state
-        world, sense, obs = rs.world.copy(), rs.sense.copy(), rs.obs.copy()
-        state, q, cmd = rs.state.copy(), rs.q.copy(), rs.cmd.copy()
-        beh_gens = [copy.deepcopy(g) for g in rs.behaviour_generators]
-        noise_gens = [copy.deepcopy(g) for g in rs.noise_generators]
-        done = int(rs.steps_done)
-        merges = resume.merges.copy()
-        sent_back = resume.sent_back.copy()
-        kept = resume.nas.shape[1]
-        nas[:, :kept] = resume.nas
-        # a sample the shorter run stopped just before (its time fell inside the last step)
-        # is taken now, from the world that step left
-        late = np.flatnonzero(sample_at[:done] >= kept)
-        if late.size:
-            snap = np.empty(n_trials)
-            nas_fn = W.compiled().nas_world if engine == "numba" else W.nas_world
-            nas_fn(wparams, world, snap)
-            for s_idx in late:
-                nas[:, sample_at[s_idx]] = snap
+        rs, merges, sent_back = _resumed(resume, setup, nas, sample_at, engine)
         wall_before = resume.wall_s
     else:
-        gens = [trial_generators(seed, int(k)) for k in trial_ids]
-        beh_gens = [g[1] for g in gens]
-        noise_gens = [g[2] for g in gens]
-        world = W.new_world(n_trials, n)
-        one = W.new_world(1, n)
-        for t, (g_place, _, _) in enumerate(gens):
-            W.place_robots(one, wcfg, int(g_place.integers(0, 2**63 - 1)),
-                           clearance_m=setup.start_clearance_m)
-            world[t] = one[0]
-        sense = W.new_sense(n_trials, n, W.S_SIZE_MECH)
-        obs = np.zeros((n_trials, n, OBS_SIZE))
-        state = np.empty((n_trials, n, new_state().size))
-        state[:] = new_state()
-        if uses_q_table(code):
-            q = np.full((n_trials, n, bp.n_states, bp.n_actions), np.nan)
-        else:
-            q = np.zeros((n_trials, n, 1, 1))
-        cmd = np.zeros((n_trials, n, CMD_SIZE))
-        merges = np.zeros(n_trials, dtype=np.int64)
-        sent_back = np.zeros(n_trials, dtype=np.int64)
-        # the readings before the first step, with their own noise draw
-        first_noise = W.quiet_noise(n_trials, n)
-        if noisy:
-            for t, g_noise in enumerate(noise_gens):
-                first_noise[t, :, :W.NZ_SIZE] = g_noise.random((n, nz_width))[:, :W.NZ_SIZE]
-        sense_fn(wparams, world, first_noise, sense)
-        done = 0
+        rs, merges, sent_back = _fresh(setup, trial_ids, seed, engine)
         wall_before = 0.0
-    v_left = np.zeros((n_trials, n))
-    v_right = np.zeros((n_trials, n))
-
-    per_step = RAND_PER_STEP + (nz_width if noisy else 0)
-    chunk = max(1, min(_MAX_CHUNK_STEPS, _CHUNK_FLOATS // (n_trials * n * per_step)))
-    quiet = W.quiet_noise(n_trials, n)[:, None]
-    step_fn = compiled_run_steps() if engine == "numba" else run_steps
-
-    total = setup.n_steps
-    frames = []
-    frame_states = []
-
-    def _state_frame():
-        return np.stack([state[:, :, STATE_MODE], state[:, :, STATE_N_UPDATES]], axis=1)
-
-    if trace_every_steps is not None:
-        if trace_every_steps < 1:
-            raise ValueError("trace_every_steps must be >= 1")
-        chunk = min(chunk, int(trace_every_steps))
-        frames.append(world[:, W.W_X:W.W_THETA + 1].copy())
-        frame_states.append(_state_frame())
-        frame_steps = [done]
-    rand_buf = noise_buf = None
     t0 = time.perf_counter()
-    while done < total:
-        k = min(chunk, total - done)
-        if rand_buf is None or rand_buf.shape[1] != k:
-            rand_buf = np.empty((n_trials, k, n, RAND_PER_STEP))
-            noise_buf = np.empty((n_trials, k, n, nz_width)) if noisy else quiet
-        # the same draws, in the same order, as g.random((k, n, ...)), written in place
-        for t in range(n_trials):
-            beh_gens[t].random(out=rand_buf[t])
-            if noisy:
-                noise_gens[t].random(out=noise_buf[t])
-        rand = rand_buf
-        noise = noise_buf
-        step_fn(code, wparams, bparams, world, sense, obs, state, q, cmd, v_left, v_right,
-                rand, noise, noisy, done, setup.dt_s, sample_at[done:done + k], nas, merges,
-                sent_back)
-        done += k
-        if trace_every_steps is not None:
-            frames.append(world[:, W.W_X:W.W_THETA + 1].copy())
-            frame_states.append(_state_frame())
-            frame_steps.append(done)
-        if progress is not None:
-            progress(done, total)
+    frames, frame_states, frame_steps = _run_chunks(setup, rs, nas, merges, sent_back, sample_at,
+                                                   engine, progress, trace_every_steps)
     wall = time.perf_counter() - t0 + wall_before
     return SimResult(
         setup=setup, trials=trial_ids, seed=seed,
         sample_times_s=setup.nas_period_s * np.arange(1, setup.n_samples + 1),
-        nas=nas, merges=merges, sent_back=sent_back, robot_steps=n_trials * n * total,
-        wall_s=wall, final_world=world,
+        nas=nas, merges=merges, sent_back=sent_back,
+        robot_steps=int(trial_ids.size) * setup.n_robots * setup.n_steps,
+        wall_s=wall, final_world=rs.world,
         trace=np.stack(frames, axis=1) if frames else None,
         trace_state=np.stack(frame_states, axis=1) if frame_states else None,
         trace_t_s=np.asarray(frame_steps, dtype=float) * setup.dt_s if frames else None,
-        run_state=RunState(world=world, sense=sense, obs=obs, state=state, q=q, cmd=cmd,
-                           behaviour_generators=beh_gens, noise_generators=noise_gens,
-                           steps_done=done))
+        run_state=rs)
+
+
+def _fresh(setup: SimSetup, trial_ids: np.ndarray, seed: int, engine: str):
+    """The run state before the first step (placed robots, their first readings), and zero
+    merge and sent-back counts."""
+    n_trials = int(trial_ids.size)
+    n = setup.n_robots
+    wcfg = setup.world
+    bp = setup.behaviour_params
+    gens = [trial_generators(seed, int(k)) for k in trial_ids]
+    noise_gens = [g[2] for g in gens]
+    world = W.new_world(n_trials, n)
+    one = W.new_world(1, n)
+    for t, (g_place, _, _) in enumerate(gens):
+        W.place_robots(one, wcfg, int(g_place.integers(0, 2**63 - 1)),
+                       clearance_m=setup.start_clearance_m)
+        world[t] = one[0]
+    sense = W.new_sense(n_trials, n)
+    state = np.empty((n_trials, n, new_state().size))
+    state[:] = new_state()
+    if uses_q_table(algo_code(setup.algo)):
+        q = np.full((n_trials, n, bp.n_states, bp.n_actions), np.nan)
+    else:
+        q = np.zeros((n_trials, n, 1, 1))
+    # the readings before the first step, with their own noise draw
+    first_noise = W.quiet_noise(n_trials, n)
+    if wcfg.needs_uniforms:
+        for t, g_noise in enumerate(noise_gens):
+            first_noise[t, :, :W.NZ_SIZE] = g_noise.random((n, wcfg.noise_width))[:, :W.NZ_SIZE]
+    sense_fn = W.compiled().sense_world if engine == "numba" else W.sense_world
+    sense_fn(wcfg.pack(), world, first_noise, sense)
+    rs = RunState(world=world, sense=sense, state=state, q=q, cmd=np.zeros((n_trials, n, CMD_SIZE)),
+                  behaviour_generators=[g[1] for g in gens], noise_generators=noise_gens,
+                  steps_done=0)
+    return rs, np.zeros(n_trials, dtype=np.int64), np.zeros(n_trials, dtype=np.int64)
+
+
+def _resumed(resume: SimResult, setup: SimSetup, nas: np.ndarray, sample_at: np.ndarray,
+             engine: str):
+    """A copy of a finished run's state and counts to go on from; its NAS samples go into nas."""
+    old = resume.run_state
+    rs = RunState(world=old.world.copy(), sense=old.sense.copy(), state=old.state.copy(),
+                  q=old.q.copy(), cmd=old.cmd.copy(),
+                  behaviour_generators=[copy.deepcopy(g) for g in old.behaviour_generators],
+                  noise_generators=[copy.deepcopy(g) for g in old.noise_generators],
+                  steps_done=int(old.steps_done))
+    kept = resume.nas.shape[1]
+    nas[:, :kept] = resume.nas
+    # a sample the shorter run stopped just before (its time fell inside the last step)
+    # is taken now, from the world that step left
+    late = np.flatnonzero(sample_at[:rs.steps_done] >= kept)
+    if late.size:
+        snap = np.empty(nas.shape[0])
+        nas_fn = W.compiled().nas_world if engine == "numba" else W.nas_world
+        nas_fn(setup.world.pack(), rs.world, snap)
+        for s_idx in late:
+            nas[:, sample_at[s_idx]] = snap
+    return rs, resume.merges.copy(), resume.sent_back.copy()
+
+
+def _run_chunks(setup: SimSetup, rs: RunState, nas, merges, sent_back, sample_at, engine,
+                progress, trace_every_steps):
+    """Step rs on to setup.n_steps, a chunk of steps (their uniforms drawn first) at a time;
+    returns the trace (frames of poses, of behaviour states, and their step indices)."""
+    n_trials, n = rs.world.shape[0], rs.world.shape[2]
+    wcfg = setup.world
+    noisy = wcfg.needs_uniforms
+    nz_width = wcfg.noise_width
+    wparams = wcfg.pack()
+    bparams = setup.behaviour_params.to_array()
+    code = algo_code(setup.algo)
+    per_step = RAND_PER_STEP + (nz_width if noisy else 0)
+    chunk = max(1, min(_MAX_CHUNK_STEPS, _CHUNK_FLOATS // (n_trials * n * per_step)))
+    quiet = W.quiet_noise(n_trials, n)[:, None]
+    step_fn = compiled_run_steps() if engine == "numba" else run_steps
+    v_left = np.zeros((n_trials, n))
+    v_right = np.zeros((n_trials, n))
+    frames, frame_states, frame_steps = [], [], []
+
+    def record():
+        frames.append(rs.world[:, W.W_X:W.W_THETA + 1].copy())
+        frame_states.append(np.stack([rs.state[:, :, STATE_MODE], rs.state[:, :, STATE_N_UPDATES]],
+                                     axis=1))
+        frame_steps.append(rs.steps_done)
+
+    if trace_every_steps is not None:
+        chunk = min(chunk, int(trace_every_steps))
+        record()
+    total = setup.n_steps
+    rand = noise = None
+    while rs.steps_done < total:
+        done = rs.steps_done
+        k = min(chunk, total - done)
+        if rand is None or rand.shape[1] != k:
+            rand = np.empty((n_trials, k, n, RAND_PER_STEP))
+            noise = np.empty((n_trials, k, n, nz_width)) if noisy else quiet
+        # the same draws, in the same order, as g.random((k, n, ...)), written in place
+        for t in range(n_trials):
+            rs.behaviour_generators[t].random(out=rand[t])
+            if noisy:
+                rs.noise_generators[t].random(out=noise[t])
+        step_fn(code, wparams, bparams, rs.world, rs.sense, rs.state, rs.q, rs.cmd, v_left,
+                v_right, rand, noise, noisy, done, setup.dt_s, sample_at[done:done + k], nas,
+                merges, sent_back)
+        rs.steps_done = done + k
+        if trace_every_steps is not None:
+            record()
+        if progress is not None:
+            progress(rs.steps_done, total)
+    return frames, frame_states, frame_steps
 
 
 def _check_resumable(previous: SimResult, setup: SimSetup, trial_ids: np.ndarray, seed: int) -> None:
@@ -539,7 +447,7 @@ def select_trials(result: SimResult, positions) -> SimResult:
     pos = np.asarray(positions, dtype=np.int64)
     rs = result.run_state
     state = None if rs is None else RunState(
-        world=rs.world[pos].copy(), sense=rs.sense[pos].copy(), obs=rs.obs[pos].copy(),
+        world=rs.world[pos].copy(), sense=rs.sense[pos].copy(),
         state=rs.state[pos].copy(), q=rs.q[pos].copy(), cmd=rs.cmd[pos].copy(),
         behaviour_generators=[copy.deepcopy(rs.behaviour_generators[k]) for k in pos],
         noise_generators=[copy.deepcopy(rs.noise_generators[k]) for k in pos],
@@ -577,7 +485,7 @@ def join_trials(parts: list[SimResult]) -> SimResult:
         noi = [g for p in parts for g in p.run_state.noise_generators]
         state = RunState(
             world=cat(lambda p: p.run_state.world), sense=cat(lambda p: p.run_state.sense),
-            obs=cat(lambda p: p.run_state.obs), state=cat(lambda p: p.run_state.state),
+            state=cat(lambda p: p.run_state.state),
             q=cat(lambda p: p.run_state.q), cmd=cat(lambda p: p.run_state.cmd),
             behaviour_generators=[beh[k] for k in order], noise_generators=[noi[k] for k in order],
             steps_done=steps.pop())
@@ -604,10 +512,13 @@ __all__ = [
     "SimResult",
     "SimSetup",
     "compiled_functions",
-    "fill_observation",
     "join_trials",
+    "observe",
     "run_steps",
     "select_trials",
+    "share",
+    "share_at_meetings",
+    "share_on_cue",
     "share_q_tables",
     "simulate",
     "trial_generators",

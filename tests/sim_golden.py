@@ -144,6 +144,20 @@ def world_cases():
     ]
 
 
+def recorded_sense_columns(sense):
+    """The sensor record in the column order its digests were recorded in (floor, on-cue,
+    landmark index, ArUco ID, distance, bearing, normal, then the RnB ranges, classes and IDs):
+    the record has since been laid out as the behaviours' observation, which moves its columns
+    but none of its values."""
+    from kobot.world import layout as L
+
+    cols = [L.S_FLOOR, L.S_ON_CUE, L.S_LM_INDEX, L.S_LM_ARUCO_ID, L.S_LM_DIST_M,
+            L.S_LM_BEARING_RAD, L.S_LM_NORMAL_RAD]
+    for base in (L.S_RNB_RANGE_M, L.S_RNB_CLASS, L.S_RNB_ID):
+        cols.extend(base + k for k in range(L.N_SECTORS))
+    return sense[..., cols]
+
+
 def run_world_case(cfg, trials, robots, steps, seed, engine):
     """random_walk with sensing, then step_world alone: (digest dict)."""
     from kobot.world import engine as W
@@ -169,7 +183,8 @@ def run_world_case(cfg, trials, robots, steps, seed, engine):
             for i in range(robots):
                 vl[t, i], vr[t, i] = W.tracks_from_unicycle(params, u[t, i], w[t, i])
         sent2 += drv.step_world(params, world, vl, vr, 0.512, noise)
-    return {"world": _digest(world), "sense": _digest(sense), "sent_back": [int(sent), int(sent2)]}
+    return {"world": _digest(world), "sense": _digest(recorded_sense_columns(sense)),
+            "sent_back": [int(sent), int(sent2)]}
 
 
 def compute(quick=False, only_engine=None, log=None) -> dict:

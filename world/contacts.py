@@ -1,14 +1,18 @@
 """Contacts: robots never overlap and never leave the arena (Gauss-Seidel relaxation).
 
 The solver's last, contact-free pass over the pairs doubles as the RnB robot-robot pass, so
-sensing costs no second pass.
+sensing costs no second pass. A pass visits the pairs in index order (i, then j > i) and skips
+a robot i at once when no robot j > i has its centre within sensing reach (a branch-free count
+over j that the compiler turns into vector instructions): most robots of a step have no
+neighbour at all, and the pairs that are visited are visited in the same order as without the
+test, so the results are the same bit for bit.
 """
 
 from __future__ import annotations
 
 import math
 
-from kobot.controller.jit import jitable
+from kobot.controller.jit import hot_jitable, jitable
 from kobot.world.config import (
     P_ARENA_H_M,
     P_ARENA_W_M,
@@ -18,6 +22,7 @@ from kobot.world.config import (
 from kobot.world.layout import W_PREV_X, W_PREV_Y, W_X, W_Y
 from kobot.world.sensors import (
     clear_sectors,
+    near_count,
     rnb_reach,
     robot_pair_seen,
     robots_into_sectors,
@@ -28,87 +33,100 @@ from kobot.world.sensors import (
 _CONTACT_MARGIN_M = 1e-12
 
 
+@hot_jitable
+def _clamp(v, lo, hi):
+    return min(max(v, lo), hi)
+
+
+@hot_jitable
+def _push_apart(wt, i, j, xi, yi, dx, dy, d2, r, hi_x, hi_y, target):
+    """Separate overlapping robots i (at xi, yi) and j (j - i = (dx, dy)) to a centre distance
+    of ``target``, each clamped into the arena; returns i's new position (j's is written)."""
+    xs = wt[W_X]
+    ys = wt[W_Y]
+    px = wt[W_PREV_X]
+    py = wt[W_PREV_Y]
+    # Push along the pair's line of centres *before* the move, which was contact-free: that
+    # keeps each robot on its own side, so two robots meeting head-on cannot pass through each
+    # other within one long step.
+    nx = px[j] - px[i]
+    ny = py[j] - py[i]
+    nn = math.sqrt(nx * nx + ny * ny)
+    if nn > 0.0:
+        nx = nx / nn
+        ny = ny / nn
+    elif d2 > 0.0:
+        nn = math.sqrt(d2)
+        nx = dx / nn
+        ny = dy / nn
+    else:  # coincident now and before: split along x, lower index to -x
+        nx = 1.0
+        ny = 0.0
+    # smallest push s along n with |d + s n| = target
+    dn = dx * nx + dy * ny
+    push = -dn + math.sqrt(dn * dn - d2 + target * target)
+    # each takes half; what a wall stops one of them from taking, the other takes
+    nxi = _clamp(xi - 0.5 * push * nx, r, hi_x)
+    nyi = _clamp(yi - 0.5 * push * ny, r, hi_y)
+    rest = push - ((xi - nxi) * nx + (yi - nyi) * ny)
+    xj = xs[j]
+    yj = ys[j]
+    nxj = _clamp(xj + rest * nx, r, hi_x)
+    nyj = _clamp(yj + rest * ny, r, hi_y)
+    rest -= (nxj - xj) * nx + (nyj - yj) * ny
+    if rest > 0.0:
+        nxi = _clamp(nxi - rest * nx, r, hi_x)
+        nyi = _clamp(nyi - rest * ny, r, hi_y)
+    xs[i] = nxi
+    ys[i] = nyi
+    xs[j] = nxj
+    ys[j] = nyj
+    return nxi, nyi
+
+
 @jitable
-def solve_contacts(params, wt, st, record):
-    """Contact solver behind resolve_contacts; with record, its final contact-free pass also
-    fills the robot-robot RnB readings into st, which saves the sensors a second pass over
-    all pairs."""
+def _relax_pass(wt, st, record, r, hi_x, hi_y, reach, target):
+    """One Gauss-Seidel pass over the pairs: push every overlapping pair apart. Until the first
+    push, with record, the robot-robot RnB readings go into st (they are complete when the
+    pass finds no overlap). Returns whether any pair overlapped."""
     n = wt.shape[1]
     xs = wt[W_X]
     ys = wt[W_Y]
-    r = params[P_ROBOT_RADIUS_M]
-    hi_x = params[P_ARENA_W_M] - r
-    hi_y = params[P_ARENA_H_M] - r
     dmin = 2.0 * r
     dmin2 = dmin * dmin
-    target = dmin + _CONTACT_MARGIN_M
-    reach = rnb_reach(params)
-    centre_reach = reach + dmin
-    centre_reach2 = centre_reach * centre_reach
+    centre_reach2 = (reach + dmin) * (reach + dmin)
+    touched = False
+    if record:
+        clear_sectors(st, n)
+    for i in range(n):
+        if near_count(xs, ys, i, centre_reach2) == 0:
+            continue  # nothing near i: every pair (i, j > i) would be skipped below
+        xi = xs[i]
+        yi = ys[i]
+        for j in range(i + 1, n):
+            dx = xs[j] - xi
+            dy = ys[j] - yi
+            d2 = dx * dx + dy * dy
+            if d2 > centre_reach2:
+                continue
+            if d2 >= dmin2:
+                if record and not touched:
+                    robot_pair_seen(wt, st, i, j, dx, dy, d2, dmin, reach)
+                continue
+            touched = True
+            xi, yi = _push_apart(wt, i, j, xi, yi, dx, dy, d2, r, hi_x, hi_y, target)
+    return touched
+
+
+@jitable
+def _send_back_jammed(wt, dmin2):
+    """Undo the moves of robots still overlapping until the crowd is contact-free (positions
+    before the move were); returns how many robots were sent back."""
+    n = wt.shape[1]
+    xs = wt[W_X]
+    ys = wt[W_Y]
     px = wt[W_PREV_X]
     py = wt[W_PREV_Y]
-    for i in range(n):
-        xs[i] = min(max(xs[i], r), hi_x)
-        ys[i] = min(max(ys[i], r), hi_y)
-    passes = int(params[P_CONTACT_PASSES])
-    for _ in range(passes):
-        touched = False
-        if record:
-            clear_sectors(st, n)
-        for i in range(n):
-            xi = xs[i]
-            yi = ys[i]
-            for j in range(i + 1, n):
-                dx = xs[j] - xi
-                dy = ys[j] - yi
-                d2 = dx * dx + dy * dy
-                if d2 > centre_reach2:
-                    continue
-                if d2 >= dmin2:
-                    if record and not touched:
-                        robot_pair_seen(wt, st, i, j, dx, dy, d2, dmin, reach)
-                    continue
-                touched = True
-                # Push along the pair's line of centres *before* the move, which was
-                # contact-free: that keeps each robot on its own side, so two robots
-                # meeting head-on cannot pass through each other within one long step.
-                nx = px[j] - px[i]
-                ny = py[j] - py[i]
-                nn = math.sqrt(nx * nx + ny * ny)
-                if nn > 0.0:
-                    nx = nx / nn
-                    ny = ny / nn
-                elif d2 > 0.0:
-                    nn = math.sqrt(d2)
-                    nx = dx / nn
-                    ny = dy / nn
-                else:  # coincident now and before: split along x, lower index to -x
-                    nx = 1.0
-                    ny = 0.0
-                # smallest push s along n with |d + s n| = target
-                dn = dx * nx + dy * ny
-                push = -dn + math.sqrt(dn * dn - d2 + target * target)
-                # each takes half; what a wall stops one of them from taking, the other takes
-                nxi = min(max(xi - 0.5 * push * nx, r), hi_x)
-                nyi = min(max(yi - 0.5 * push * ny, r), hi_y)
-                rest = push - ((xi - nxi) * nx + (yi - nyi) * ny)
-                xj = xs[j]
-                yj = ys[j]
-                nxj = min(max(xj + rest * nx, r), hi_x)
-                nyj = min(max(yj + rest * ny, r), hi_y)
-                rest -= (nxj - xj) * nx + (nyj - yj) * ny
-                if rest > 0.0:
-                    nxi = min(max(nxi - rest * nx, r), hi_x)
-                    nyi = min(max(nyi - rest * ny, r), hi_y)
-                xi = nxi
-                yi = nyi
-                xs[i] = xi
-                ys[i] = yi
-                xs[j] = nxj
-                ys[j] = nyj
-        if not touched:
-            return 0
-    # jammed: undo the moves of robots still overlapping until the crowd is contact-free
     sent_back = 0
     for _ in range(n + 1):
         any_overlap = False
@@ -125,6 +143,31 @@ def solve_contacts(params, wt, st, record):
                             sent_back += 1
         if not any_overlap:
             break
+    return sent_back
+
+
+@jitable
+def solve_contacts(params, wt, st, record):
+    """Contact solver behind resolve_contacts; with record, its final contact-free pass also
+    fills the robot-robot RnB readings into st, which saves the sensors a second pass over
+    all pairs."""
+    n = wt.shape[1]
+    xs = wt[W_X]
+    ys = wt[W_Y]
+    r = params[P_ROBOT_RADIUS_M]
+    hi_x = params[P_ARENA_W_M] - r
+    hi_y = params[P_ARENA_H_M] - r
+    dmin = 2.0 * r
+    target = dmin + _CONTACT_MARGIN_M
+    reach = rnb_reach(params)
+    for i in range(n):
+        xs[i] = _clamp(xs[i], r, hi_x)
+        ys[i] = _clamp(ys[i], r, hi_y)
+    for _ in range(int(params[P_CONTACT_PASSES])):
+        if not _relax_pass(wt, st, record, r, hi_x, hi_y, reach, target):
+            return 0
+    # jammed: undo the moves of robots still overlapping until the crowd is contact-free
+    sent_back = _send_back_jammed(wt, dmin * dmin)
     if record:
         clear_sectors(st, n)
         robots_into_sectors(params, wt, st)

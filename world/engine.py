@@ -98,8 +98,7 @@ __all__ = [
 def step_trial(params, wt, v_left_m_s, v_right_m_s, dt_s, nt, st):
     """One world step of one trial (state wt, noise nt): move every robot with its track speeds
     (1-D arrays over robots), resolve contacts, update odometry, and refresh the sensor record
-    st for the new poses (what sense_trial would give). With the reference simulator's blocked
-    moves or wall reflections on (world/mechanics.py), st must have S_SIZE_MECH columns.
+    st for the new poses (what sense_trial would give).
     Returns the contact solver's count of robots sent back."""
     move_trial(params, wt, v_left_m_s, v_right_m_s, dt_s, nt)
     if params[P_BLOCKED_MOVE_DISTANCE_M] > 0.0:
@@ -190,9 +189,11 @@ def random_walk(params, world, sense, noise, rand, dt_s, v_m_s, omega_rad_s, v_l
 def jit_dependencies() -> list:
     """The modules a compiled loop over the world inlines: a change in any of them recompiles."""
     from kobot.controller import geometry, jit, packing
+    from kobot.controller.behaviours import layout as observation_layout
     from kobot.world import config, contacts, floor, layout, mechanics, motion, sensors
 
-    return [geometry, jit, packing, config, layout, floor, motion, sensors, contacts, mechanics]
+    return [geometry, jit, packing, observation_layout, config, layout, floor, motion, sensors,
+            contacts, mechanics]
 
 
 class _Compiled:

@@ -5,12 +5,15 @@
             x; ``world[t]`` is one trial's state, what the per-trial kernels take as ``wt``).
 ``noise``   float64 (n_trials, n_robots, NZ_SIZE): one step's uniforms for every robot. A value of
             0.5 means "no error" for every noise term, so an array of 0.5 switches noise off.
-``sense``   float64 (n_trials, n_robots, S_SIZE): what each robot's sensors report (``S_*``).
+``sense``   float64 (n_trials, n_robots, S_SIZE): what each robot's sensors report (``S_*``),
+            in the behaviours' observation layout (see below).
 """
 
 from __future__ import annotations
 
 import math
+
+from kobot.controller.behaviours import layout as _obs
 
 PI = math.pi
 TWO_PI = 2.0 * math.pi
@@ -57,22 +60,27 @@ NZ_SIZE = 15
 NZ_REFLECT = NZ_SIZE
 
 # ---- sensor record per robot --------------------------------------------------------------------
-S_FLOOR = 0          # intensity 0..255 at the robot centre
-S_ON_CUE = 1         # 1 inside the cue radius (the NAS criterion), else 0
-S_LM_INDEX = 2       # landmark index seen, -1 for none
-S_LM_ARUCO_ID = 3    # its ArUco ID, -1 for none
-S_LM_DIST_M = 4
-S_LM_BEARING_RAD = 5
-S_LM_NORMAL_RAD = 6  # bearing of the marker's inward normal in the robot frame
-S_RNB_RANGE_M = 7    # 8 values; inf when the sector sees nothing
-S_RNB_CLASS = 15     # 8 values; RNB_NONE / RNB_OBSTACLE / RNB_ROBOT
-S_RNB_ID = 23        # 8 values; index of the robot seen, -1 for none
-S_SIZE = 31
-# Flags of the reference simulator's mechanics, after the fixed record: only in a sense array
-# of S_SIZE_MECH columns (the batch simulator's), written only when the mechanic is on.
-S_BLOCKED = S_SIZE   # 1 when this step's move was not made (blocked_move_distance_m)
-S_WALL_HIT = S_SIZE + 1  # 1 when the robot was turned away from a wall (wall_reflect_distance_m)
-S_SIZE_MECH = S_SIZE + 2
+# The record is laid out as the behaviours' observation (kobot.controller.behaviours.layout,
+# OBS_*), with the world's own fields after it, so the batch simulator hands a robot's record to
+# its behaviour as it is: the loop writes the observation's time and odometry fields (OBS_T_S,
+# OBS_DT_S, OBS_ODO_*) before each behaviour step, and the world writes everything else.
+S_FLOOR = _obs.OBS_FLOOR                  # intensity 0..255 at the robot centre
+S_LM_INDEX = _obs.OBS_LM_INDEX            # landmark index seen, -1 for none
+S_LM_DIST_M = _obs.OBS_LM_DIST_M
+S_LM_BEARING_RAD = _obs.OBS_LM_BEARING_RAD
+S_LM_NORMAL_RAD = _obs.OBS_LM_NORMAL_RAD  # bearing of the marker's inward normal in the robot frame
+S_RNB_RANGE_M = _obs.OBS_RNB_RANGE_M      # 8 values; inf when the sector sees nothing
+S_RNB_CLASS = _obs.OBS_RNB_CLASS          # 8 values; RNB_NONE / RNB_OBSTACLE / RNB_ROBOT
+S_RNB_ID = _obs.OBS_RNB_ID                # 8 values; index of the robot seen, -1 for none
+# Flags of the reference simulator's mechanics, written only when the mechanic is on (0 otherwise)
+S_BLOCKED = _obs.OBS_BLOCKED              # 1 when this step's move was not made (blocked_move_distance_m)
+S_WALL_HIT = _obs.OBS_WALL_HIT            # 1 when the robot was turned away from a wall (wall_reflect_distance_m)
+# the world's own fields, after the observation
+S_ON_CUE = _obs.OBS_SIZE                  # 1 inside the cue radius (the NAS criterion), else 0
+S_LM_ARUCO_ID = S_ON_CUE + 1              # the landmark's ArUco ID, -1 for none
+S_SIZE = S_LM_ARUCO_ID + 1
+#: the record with the mechanics' flags: the same record (they are part of it)
+S_SIZE_MECH = S_SIZE
 
 RNB_NONE = 0
 RNB_OBSTACLE = 1

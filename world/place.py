@@ -36,7 +36,7 @@ def new_world(n_trials: int, n_robots: int) -> np.ndarray:
 
 
 def new_sense(n_trials: int, n_robots: int, width: int = S_SIZE) -> np.ndarray:
-    """A sensor record; width S_SIZE_MECH adds the flags of the reference simulator's mechanics."""
+    """A sensor record (the reference simulator's mechanics' flags are part of it)."""
     return np.zeros((n_trials, n_robots, width), dtype=np.float64)
 
 

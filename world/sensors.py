@@ -104,6 +104,20 @@ def robot_pair_seen(wt, st, i, j, dx, dy, d2, two_r, reach):
 
 
 @hot_jitable
+def near_count(xs, ys, i, reach2):
+    """How many robots j > i have their centre within sqrt(reach2) of robot i's (a count
+    without branches, so the compiler runs it over four robots at a time)."""
+    xi = xs[i]
+    yi = ys[i]
+    count = 0
+    for j in range(i + 1, xs.shape[0]):
+        dx = xs[j] - xi
+        dy = ys[j] - yi
+        count += not (dx * dx + dy * dy > reach2)
+    return count
+
+
+@hot_jitable
 def rnb_reach(params):
     """Largest rim-to-rim range that is recorded before noise (noise can bring it inside)."""
     return params[P_RNB_MAX_RANGE_M] + params[P_RNB_RANGE_NOISE_M]
@@ -120,6 +134,8 @@ def robots_into_sectors(params, wt, st):
     xs = wt[W_X]
     ys = wt[W_Y]
     for i in range(n):
+        if near_count(xs, ys, i, centre_reach2) == 0:
+            continue
         xi = xs[i]
         yi = ys[i]
         for j in range(i + 1, n):
@@ -139,6 +155,11 @@ def _wall_into_sectors(st, i, perp_m, outward_bearing_rad, r, reach):
         off = abs(wrap_angle_rad(outward_bearing_rad - k * SECTOR_RAD)) - HALF_SECTOR_RAD
         off = max(off, 0.0)
         if off >= 0.5 * PI:
+            continue
+        # cos(off) <= 1 - off^2/2 + off^4/24: a wall this far along the ray is surely out of
+        # reach, which spares the cosine (the margin is far beyond the rounding of the test)
+        off2 = off * off
+        if perp_m > (reach + r) * (1.0 - 0.5 * off2 + off2 * off2 / 24.0) * (1.0 + 1e-9):
             continue
         # inside the sector the ray along the perpendicular is used: cos(0) = 1 exactly
         rng = (perp_m if off == 0.0 else perp_m / math.cos(off)) - r
