@@ -78,7 +78,10 @@ S_WALL_HIT = _obs.OBS_WALL_HIT            # 1 when the robot was turned away fro
 # the world's own fields, after the observation
 S_ON_CUE = _obs.OBS_SIZE                  # 1 inside the cue radius (the NAS criterion), else 0
 S_LM_ARUCO_ID = S_ON_CUE + 1              # the landmark's ArUco ID, -1 for none
-S_SIZE = S_LM_ARUCO_ID + 1
+#: 0 when every RnB sector is known to be empty (inf, RNB_NONE, -1), so clearing it again costs
+#: nothing; 1 when a sector may hold a reading (set by whatever writes one)
+S_RNB_WRITTEN = S_LM_ARUCO_ID + 1
+S_SIZE = S_RNB_WRITTEN + 1
 #: the record with the mechanics' flags: the same record (they are part of it)
 S_SIZE_MECH = S_SIZE
 

@@ -9,6 +9,7 @@ import numpy as np
 from kobot.world.config import WorldConfig
 from kobot.world.layout import (
     NZ_SIZE,
+    S_RNB_WRITTEN,
     S_SIZE,
     W_COS_THETA,
     W_ODO_AIM_THETA,
@@ -36,8 +37,11 @@ def new_world(n_trials: int, n_robots: int) -> np.ndarray:
 
 
 def new_sense(n_trials: int, n_robots: int, width: int = S_SIZE) -> np.ndarray:
-    """A sensor record (the reference simulator's mechanics' flags are part of it)."""
-    return np.zeros((n_trials, n_robots, width), dtype=np.float64)
+    """A sensor record (the reference simulator's mechanics' flags are part of it); width, if
+    given, is at least S_SIZE."""
+    sense = np.zeros((n_trials, n_robots, width), dtype=np.float64)
+    sense[:, :, S_RNB_WRITTEN] = 1.0  # the zeros are not an empty reading: clear them first
+    return sense
 
 
 def quiet_noise(n_trials: int, n_robots: int) -> np.ndarray:

@@ -60,6 +60,7 @@ from kobot.world.layout import (
     S_RNB_CLASS,
     S_RNB_ID,
     S_RNB_RANGE_M,
+    S_RNB_WRITTEN,
     SECTOR_RAD,
     W_THETA,
     W_X,
@@ -76,11 +77,15 @@ def sector_of(bearing_rad):
 
 @hot_jitable
 def clear_sectors(st, n):
+    """Every robot's RnB sectors empty (those already empty are left as they are)."""
     for i in range(n):
+        if st[i, S_RNB_WRITTEN] == 0.0:
+            continue
         for k in range(N_SECTORS):
             st[i, S_RNB_RANGE_M + k] = math.inf
             st[i, S_RNB_CLASS + k] = RNB_NONE
             st[i, S_RNB_ID + k] = -1.0
+        st[i, S_RNB_WRITTEN] = 0.0
 
 
 @hot_jitable
@@ -90,6 +95,7 @@ def _robot_into_sector(st, i, j, bearing_rad, rng):
         st[i, S_RNB_RANGE_M + k] = rng
         st[i, S_RNB_CLASS + k] = RNB_ROBOT
         st[i, S_RNB_ID + k] = j
+        st[i, S_RNB_WRITTEN] = 1.0
 
 
 @hot_jitable
@@ -168,6 +174,7 @@ def _wall_into_sectors(st, i, perp_m, outward_bearing_rad, r, reach):
             st[i, S_RNB_RANGE_M + k] = rng
             st[i, S_RNB_CLASS + k] = RNB_OBSTACLE
             st[i, S_RNB_ID + k] = -1.0
+            st[i, S_RNB_WRITTEN] = 1.0
 
 
 @hot_jitable
@@ -250,8 +257,8 @@ def sense_own(params, wt, nt, st):
             st[i, S_LM_DIST_M] = dist
             st[i, S_LM_BEARING_RAD] = best_b
             st[i, S_LM_NORMAL_RAD] = nrm_b
-        if rng_noise == 0.0:
-            continue  # without noise nothing beyond max_rng was recorded
+        if rng_noise == 0.0 or st[i, S_RNB_WRITTEN] == 0.0:
+            continue  # without noise nothing beyond max_rng was recorded; or nothing at all
         for k in range(N_SECTORS):
             if st[i, S_RNB_CLASS + k] == RNB_NONE:
                 continue
