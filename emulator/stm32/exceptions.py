@@ -14,8 +14,10 @@ from unicorn import arm_const as A
 from unicorn.unicorn_py3 import unicorn as U
 
 from kobot.emulator.stm32.cortex import EXC_HARDFAULT, EXC_NMI, EXC_RESET, N_IRQ
+from kobot.emulator.stm32.image import FLASH_BASE
 
 _FRAME = struct.Struct("<8I")
+_U32 = struct.Struct("<I")
 _REG_FRAME = (A.UC_ARM_REG_R0, A.UC_ARM_REG_R1, A.UC_ARM_REG_R2, A.UC_ARM_REG_R3,
               A.UC_ARM_REG_R12, A.UC_ARM_REG_LR)
 
@@ -33,12 +35,10 @@ class _RegBatch:
 
     def read(self) -> list[int]:
         U.uclib.uc_reg_read_batch(self.uch, self.ids, self.ptrs, self.n)
-        return [v & 0xFFFFFFFF for v in self.vals]  # the upper halves are never written
+        return self.vals[:]  # 32-bit registers: the upper halves are never written (stay 0)
 
     def write(self, values) -> None:
-        vals = self.vals
-        for i, v in enumerate(values):
-            vals[i] = v & 0xFFFFFFFF
+        self.vals[:] = [v & 0xFFFFFFFF for v in values]
         U.uclib.uc_reg_write_batch(self.uch, self.ids, self.ptrs, self.n)
 
 
@@ -57,6 +57,11 @@ class ExceptionModel:
         self._rb_return = {sp: _RegBatch(uch, (*_REG_FRAME, sp))
                            for sp in (A.UC_ARM_REG_MSP, A.UC_ARM_REG_PSP)}
         self._rb_xpsr_pc = _RegBatch(uch, (A.UC_ARM_REG_XPSR, A.UC_ARM_REG_PC))
+        # the MSP-only cases (no process stack: both images) in one call each
+        self._rb_dispatch_msp = _RegBatch(uch, (A.UC_ARM_REG_MSP, A.UC_ARM_REG_LR,
+                                                A.UC_ARM_REG_XPSR, A.UC_ARM_REG_PC))
+        self._rb_return_msp = _RegBatch(uch, (*_REG_FRAME, A.UC_ARM_REG_MSP, A.UC_ARM_REG_XPSR,
+                                              A.UC_ARM_REG_PC))
 
 
     def group_prio(self, exc: int) -> int:
@@ -106,16 +111,19 @@ class ExceptionModel:
 
     def _best_pending(self, need_enabled=True):
         pend = self.pending
-        if not any(pend):
+        exc = pend.find(1, 2)  # the set bits only, found in C (this runs at every exception)
+        if exc < 0:
             return None
+        enabled, prio = self.enabled, self.prio
         best, best_p = None, 1 << 30
-        for exc in range(2, 16 + N_IRQ):
-            if pend[exc] and (exc < 16 or self.enabled[exc] or not need_enabled):
+        while exc >= 0:
+            if exc < 16 or enabled[exc] or not need_enabled:
                 gp = self.group_prio(exc)
                 # sub-priority and number break ties: full priority, then number
-                key = (gp << 10) | (self.prio[exc] << 1) if exc > 3 else gp
+                key = (gp << 10) | (prio[exc] << 1) if exc > 3 else gp
                 if key < best_p:
                     best, best_p = exc, key
+            exc = pend.find(1, exc + 1)
         return best
 
     def _takeable(self):
@@ -130,7 +138,13 @@ class ExceptionModel:
         return None
 
     def _vector(self, exc: int) -> int:
-        return self.read_u32(self.vtor + 4 * exc)
+        a = self.vtor + 4 * exc
+        # the vector table in flash (the image's, at 0 or 0x08000000) is read from the image
+        # bytes, as the cycle model reads its code: the core cannot program flash here
+        off = a - FLASH_BASE if a >= FLASH_BASE else a
+        if 0 <= off <= len(self._flash) - 4 and (a < len(self._flash) or a >= FLASH_BASE):
+            return _U32.unpack_from(self._flash, off)[0]
+        return self.read_u32(a)
 
     def _enter(self, exc: int, return_pc: int) -> None:
         control, psp, msp, xpsr, *regs = self._rb_entry.read()
@@ -153,18 +167,24 @@ class ExceptionModel:
             self.rw(A.UC_ARM_REG_CONTROL, control & ~2)  # handler mode runs on MSP
             exc_return = 0xFFFFFFFD
         else:
-            self.rw(A.UC_ARM_REG_MSP, frame_sp)
             exc_return = 0xFFFFFFF1 if self.ipsr else 0xFFFFFFF9
+            self._dispatch(exc, exc_return, msp=frame_sp)
+            return
         self._dispatch(exc, exc_return)
 
-    def _dispatch(self, exc: int, exc_return: int) -> None:
+    def _dispatch(self, exc: int, exc_return: int, msp: int | None = None) -> None:
         self.pending[exc] = 0
         self.active.append(exc)
         self.ipsr = exc
         if self.trace_exceptions:
             self.exception_log.append((self.t, exc))
-        # LR = EXC_RETURN; xPSR: the T bit, no flags, no IT state; PC = the vector
-        self._rb_dispatch.write((exc_return, 0x0100_0000 | exc, self._vector(exc) & ~1))
+        # LR = EXC_RETURN; xPSR: the T bit, no flags, no IT state; PC = the vector (MSP first,
+        # when the frame went on the main stack)
+        lr_xpsr_pc = (exc_return, 0x0100_0000 | exc, self._vector(exc) & ~1)
+        if msp is None:
+            self._rb_dispatch.write(lr_xpsr_pc)
+        else:
+            self._rb_dispatch_msp.write((msp, *lr_xpsr_pc))
         self._st.prev_kind = 0  # the PC was set from here: no branch of the code to refill
         # entry costs 12 cycles on the M3 (PM0056 2.3.7: latency)
         self._add_cycles(12)
@@ -194,15 +214,17 @@ class ExceptionModel:
             return
         xpsr = vals[7]
         sp += 32 + (4 if xpsr & (1 << 9) else 0)
-        self._rb_return[A.UC_ARM_REG_PSP if use_psp else A.UC_ARM_REG_MSP].write(
-            (*vals[:6], sp))
-        if use_psp:
-            self.rw(A.UC_ARM_REG_CONTROL, control | 2)
         self.ipsr = self.active[-1] if self.active else 0
         if to_thread and self.active:
             self.active.clear()  # malformed nesting: trust EXC_RETURN
             self.ipsr = 0
-        self._rb_xpsr_pc.write(((xpsr & ~0x3FF) | 0x0100_0000 | self.ipsr, vals[6] & ~1))
+        xpsr_pc = ((xpsr & ~0x3FF) | 0x0100_0000 | self.ipsr, vals[6] & ~1)
+        if use_psp:
+            self._rb_return[A.UC_ARM_REG_PSP].write((*vals[:6], sp))
+            self.rw(A.UC_ARM_REG_CONTROL, control | 2)
+            self._rb_xpsr_pc.write(xpsr_pc)
+        else:  # registers, MSP, xPSR and PC in the order of the three calls it replaces
+            self._rb_return_msp.write((*vals[:6], sp, *xpsr_pc))
         self._st.prev_kind = 0
         self._add_cycles(10)
 
