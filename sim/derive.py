@@ -10,6 +10,7 @@ import numpy as np
 
 from kobot.controller.behaviours.algorithms import thesis_order
 from kobot.sim.experiment_file import ALONE, SHARING, is_main_comparison
+from kobot.sim.ir_report import derive_ir
 from kobot.sim.stats import bootstrap_diff_ci, bootstrap_mean_ci, mann_whitney_p, trend
 
 
@@ -54,6 +55,13 @@ def _degenerate(x: dict, y: dict) -> dict | None:
 def derive(data: dict) -> dict:
     """Every statistic of the report, from the per-trial values in ``data`` (deterministic:
     the bootstrap is seeded from the experiment's seed)."""
+    out = _derive_settings(data)
+    out["ir_sharing"] = derive_ir(out)   # SRLA over IR against its Wi-Fi twins (sim/ir_report.py)
+    return out
+
+
+def _derive_settings(data: dict) -> dict:
+    """The per-setting statistics and the trend of SRLA - RLA."""
     out = json.loads(json.dumps(data))  # a deep copy that stays JSON
     rng = np.random.Generator(np.random.PCG64(int(data["seed"]) + 12_345))
     frac = float(data["settled_before_fraction"])
@@ -142,6 +150,7 @@ _DERIVED_ALGO_KEYS = ("steady_median", "steady_q1", "steady_q3", "steady_mean", 
 def raw_part(stored: dict) -> dict:
     raw = json.loads(json.dumps(stored))
     raw.pop("trend", None)
+    raw.pop("ir_sharing", None)
     for s in raw["settings"]:
         s.pop("comparisons", None)
         s.pop("last_half_gap", None)
