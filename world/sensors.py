@@ -60,6 +60,7 @@ from kobot.world.layout import (
     S_RNB_CLASS,
     S_RNB_ID,
     S_RNB_RANGE_M,
+    S_RNB_WRITTEN,
     SECTOR_RAD,
     W_THETA,
     W_X,
@@ -76,11 +77,15 @@ def sector_of(bearing_rad):
 
 @hot_jitable
 def clear_sectors(st, n):
+    """Every robot's RnB sectors empty (those already empty are left as they are)."""
     for i in range(n):
+        if st[i, S_RNB_WRITTEN] == 0.0:
+            continue
         for k in range(N_SECTORS):
             st[i, S_RNB_RANGE_M + k] = math.inf
             st[i, S_RNB_CLASS + k] = RNB_NONE
             st[i, S_RNB_ID + k] = -1.0
+        st[i, S_RNB_WRITTEN] = 0.0
 
 
 @hot_jitable
@@ -90,6 +95,7 @@ def _robot_into_sector(st, i, j, bearing_rad, rng):
         st[i, S_RNB_RANGE_M + k] = rng
         st[i, S_RNB_CLASS + k] = RNB_ROBOT
         st[i, S_RNB_ID + k] = j
+        st[i, S_RNB_WRITTEN] = 1.0
 
 
 @hot_jitable
@@ -101,6 +107,20 @@ def robot_pair_seen(wt, st, i, j, dx, dy, d2, two_r, reach):
     b = math.atan2(dy, dx)
     _robot_into_sector(st, i, j, b - wt[W_THETA, i], rng)
     _robot_into_sector(st, j, i, b + PI - wt[W_THETA, j], rng)
+
+
+@hot_jitable
+def near_count(xs, ys, i, reach2):
+    """How many robots j > i have their centre within sqrt(reach2) of robot i's (a count
+    without branches, so the compiler runs it over four robots at a time)."""
+    xi = xs[i]
+    yi = ys[i]
+    count = 0
+    for j in range(i + 1, xs.shape[0]):
+        dx = xs[j] - xi
+        dy = ys[j] - yi
+        count += not (dx * dx + dy * dy > reach2)
+    return count
 
 
 @hot_jitable
@@ -120,6 +140,8 @@ def robots_into_sectors(params, wt, st):
     xs = wt[W_X]
     ys = wt[W_Y]
     for i in range(n):
+        if near_count(xs, ys, i, centre_reach2) == 0:
+            continue
         xi = xs[i]
         yi = ys[i]
         for j in range(i + 1, n):
@@ -140,6 +162,11 @@ def _wall_into_sectors(st, i, perp_m, outward_bearing_rad, r, reach):
         off = max(off, 0.0)
         if off >= 0.5 * PI:
             continue
+        # cos(off) <= 1 - off^2/2 + off^4/24: a wall this far along the ray is surely out of
+        # reach, which spares the cosine (the margin is far beyond the rounding of the test)
+        off2 = off * off
+        if perp_m > (reach + r) * (1.0 - 0.5 * off2 + off2 * off2 / 24.0) * (1.0 + 1e-9):
+            continue
         # inside the sector the ray along the perpendicular is used: cos(0) = 1 exactly
         rng = (perp_m if off == 0.0 else perp_m / math.cos(off)) - r
         rng = max(rng, 0.0)
@@ -147,6 +174,7 @@ def _wall_into_sectors(st, i, perp_m, outward_bearing_rad, r, reach):
             st[i, S_RNB_RANGE_M + k] = rng
             st[i, S_RNB_CLASS + k] = RNB_OBSTACLE
             st[i, S_RNB_ID + k] = -1.0
+            st[i, S_RNB_WRITTEN] = 1.0
 
 
 @hot_jitable
@@ -229,8 +257,8 @@ def sense_own(params, wt, nt, st):
             st[i, S_LM_DIST_M] = dist
             st[i, S_LM_BEARING_RAD] = best_b
             st[i, S_LM_NORMAL_RAD] = nrm_b
-        if rng_noise == 0.0:
-            continue  # without noise nothing beyond max_rng was recorded
+        if rng_noise == 0.0 or st[i, S_RNB_WRITTEN] == 0.0:
+            continue  # without noise nothing beyond max_rng was recorded; or nothing at all
         for k in range(N_SECTORS):
             if st[i, S_RNB_CLASS + k] == RNB_NONE:
                 continue
