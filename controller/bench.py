@@ -55,7 +55,7 @@ def measure(n_steps=4096, compiled_reps=50, interpreted_reps=1, seed=0, repeats=
     from kobot.controller.jit import HAVE_NUMBA, compile_njit
 
     p = BehaviourParams.for_simulation(5.0, 10.0)
-    params = p.to_array()
+    params = p.to_record()
     obs, rand = bench_streams(seed, n_steps)
     engine = compile_njit(run_many, cache=False) if HAVE_NUMBA else None
     results = {}

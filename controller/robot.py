@@ -315,7 +315,7 @@ class RobotController:
         self.llc, self.rnb = llc, rnb
         self.robot_id = int(robot_id)
         self.params = params
-        self.params_array = params.to_array()
+        self.params_record = params.to_record()
         self.camera = camera or NoCamera()
         ids = tuple(range(params.n_landmarks)) if landmark_ids is None else tuple(landmark_ids)
         if len(ids) != params.n_landmarks or len(set(ids)) != len(ids):
@@ -552,7 +552,7 @@ class RobotController:
         memory_before = self._memory()
         rand = self.rng.random(RAND_PER_STEP)
         cmd = self.cmd
-        behaviour_step(self.code, self.state, self.q, self.params_array, obs, rand, cmd)
+        behaviour_step(self.code, self.state, self.q, self.params_record, obs, rand, cmd)
         new_updates = int(self.state[STATE_N_UPDATES] - updates_before)
         if memory_before != self._memory():
             new_updates += 1  # LBA learnt where the cue is: as precious as a Q-table update

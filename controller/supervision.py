@@ -800,7 +800,7 @@ class ControllerSupervision:
         c = self.controller
         new = changed_params(c.params, values)
         c.params = new
-        c.params_array = new.to_array()
+        c.params_record = new.to_record()
         for name in values:
             value = getattr(new, str(name).replace("-", "_"))
             self.overrides[str(name).replace("-", "_")] = \
@@ -816,7 +816,7 @@ class ControllerSupervision:
                 (c.params.n_states, c.params.n_actions):  # pragma: no cover - set refuses those
             raise ValueError("the config's parameters have another Q-table shape")
         c.params = self.base_params
-        c.params_array = self.base_params.to_array()
+        c.params_record = self.base_params.to_record()
         self.overrides = {}
         self._keep_overrides()
         c.log_event("set_reset", cycle=c.stats.cycles)

@@ -49,7 +49,6 @@ from kobot.controller.behaviours.layout import (
     OBS_SIZE,
     OBS_T_S,
     OBS_WALL_HIT,
-    PARAM_SHARING_RULE,
     RAND_PER_STEP,
     SHARE_CUE_MAX_ALL,
     SHARE_MEET_AVERAGE,
@@ -290,7 +289,7 @@ def share_at_meetings(qt, ct):
 @jitable
 def share(bparams, qt, ct):
     """The SRLA exchange of one trial and step under the profile's sharing rule."""
-    rule = int(bparams[PARAM_SHARING_RULE])
+    rule = int(bparams.sharing_rule)
     if rule == SHARE_CUE_MAX_ALL:
         return share_on_cue(qt, ct)
     if rule == SHARE_MEET_AVERAGE:
@@ -400,7 +399,7 @@ def simulate(setup: SimSetup, trials, seed: int, *, engine: str = "numba",
                          f"{wcfg.n_landmarks}: set BehaviourParams(n_landmarks=...) to match")
     code = algo_code(setup.algo)
     wparams = wcfg.pack()
-    bparams = bp.to_array()
+    bparams = bp.to_record()
     noisy = wcfg.needs_uniforms
     nz_width = wcfg.noise_width
     nas = np.full((n_trials, setup.n_samples), np.nan)

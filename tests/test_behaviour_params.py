@@ -38,17 +38,16 @@ def test_the_q_table_has_a_row_per_landmark_plus_no_landmark_and_starts_unvisite
     assert q.shape == (7, 44) and np.isnan(q).all()
 
 
-def test_the_params_array_carries_every_field_where_layout_says():
+def test_the_params_record_carries_every_field_by_name():
     p = BehaviourParams.for_robot(w_max_s=60.0, epsilon_schedule="decay", epsilon_start=0.8)
-    a = p.to_array()
-    assert a.size == L.PARAM_HEADER_SIZE + 2 * p.n_actions
-    assert a[L.PARAM_W_MAX_S] == 60.0
-    assert a[L.PARAM_EPS_SCHEDULE] == L.EPS_DECAY and a[L.PARAM_EPS0] == 0.8
-    assert a[L.PARAM_WAIT_FORMULA] == L.WAIT_FORMULA_QUADRATIC
-    assert a[L.PARAM_WAIT_CONST] == 25000.0
-    assert a[L.PARAM_N_ACTIONS] == 6
-    assert a[L.PARAM_ACTION_LENGTH_M + 2 * 5] == 1.4
-    assert a[L.PARAM_ACTION_ANGLE_RAD + 2 * 5] == pytest.approx(math.radians(144))
+    r = p.to_record()
+    assert r.w_max_s == 60.0
+    assert r.eps_schedule == L.EPS_DECAY and r.eps0 == 0.8
+    assert r.wait_formula == L.WAIT_FORMULA_QUADRATIC
+    assert r.wait_const == 25000.0
+    assert r.n_actions == 6 == len(r.action_length_m) == len(r.action_angle_rad)
+    assert r.action_length_m[5] == 1.4
+    assert r.action_angle_rad[5] == pytest.approx(math.radians(144))
 
 
 @pytest.mark.parametrize(

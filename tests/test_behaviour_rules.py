@@ -66,7 +66,7 @@ class Robot:
     def __init__(self, step, params=None, q=None):
         self.step_fn = step
         self.p = params or BehaviourParams.for_simulation(1.4, 2.8, walk_turn_rate_hz=0.0)
-        self.params = self.p.to_array()
+        self.params = self.p.to_record()
         self.state = new_state()
         self.q = self.p.new_q_table() if q is None else q
         self.cmd = new_command()
@@ -125,25 +125,25 @@ def test_a_wall_on_the_right_bends_the_robot_left_without_stopping_it():
 
 def force(obs, params):
     """The virtual force with the avoidance parameters of `params`."""
-    return obstacle_force(obs, params[L.PARAM_AVOID_RANGE_M], params[L.PARAM_AVOID_DESIRED_M],
-                          params[L.PARAM_AVOID_QUADRATIC] != 0.0)
+    return obstacle_force(obs, params.avoid_range_m, params.avoid_desired_m,
+                          params.avoid_quadratic != 0.0)
 
 
 def test_obstacles_beyond_the_avoidance_range_do_not_push():
-    params = BehaviourParams(avoid_range_m=0.2).to_array()
+    params = BehaviourParams(avoid_range_m=0.2).to_record()
     assert force(observe(sectors=obstacle_at(0, 0.25)), params) == (0.0, 0.0)
     fx, fy = force(observe(sectors=obstacle_at(0, 0.1)), params)
     assert fx < 0.0 and fy == pytest.approx(0.0)
 
 
 def test_the_quadratic_force_of_one_obstacle_at_contact_is_minus_one_over_n():
-    params = BehaviourParams().to_array()
+    params = BehaviourParams().to_record()
     fx, _ = force(observe(sectors=obstacle_at(0, 0.0)), params)
     assert fx == pytest.approx(-1.0 / L.N_RNB_SECTORS)
 
 
 def test_robots_are_not_avoided_by_the_virtual_force():
-    params = BehaviourParams().to_array()
+    params = BehaviourParams().to_record()
     assert force(observe(sectors=robot_at(0, 0.03)), params) == (0.0, 0.0)
 
 
@@ -189,16 +189,16 @@ def test_a_waiting_robot_does_not_start_a_second_wait_with_a_newcomer():
 
 def test_the_listing_wait_formula_waits_w_max_i_over_i_plus_ic():
     p = BehaviourParams(wait_formula="linear", wait_const=100.0)
-    assert wait_time_s(150.0, p.to_array()) == pytest.approx(90.0 * 150.0 / 250.0)
-    default_linear = BehaviourParams(wait_formula="linear").to_array()
-    lab = BehaviourParams().to_array()
+    assert wait_time_s(150.0, p.to_record()) == pytest.approx(90.0 * 150.0 / 250.0)
+    default_linear = BehaviourParams(wait_formula="linear").to_record()
+    lab = BehaviourParams().to_record()
     # both defaults wait half of w_max at the same intensity, sqrt(25000)
     assert wait_time_s(math.sqrt(25000.0), default_linear) == pytest.approx(45.0)
     assert wait_time_s(math.sqrt(25000.0), lab) == pytest.approx(45.0)
 
 
 def test_brighter_floor_means_a_longer_wait():
-    params = BehaviourParams().to_array()
+    params = BehaviourParams().to_record()
     assert wait_time_s(50.0, params) < wait_time_s(150.0, params) < wait_time_s(255.0, params) < 90
 
 
@@ -407,9 +407,9 @@ def test_with_probability_epsilon_the_robot_explores():
 
 
 def test_the_epsilon_schedules():
-    constant = BehaviourParams(epsilon_schedule="constant", epsilon=0.2).to_array()
-    decay = BehaviourParams(epsilon_schedule="decay").to_array()
-    cyclic = BehaviourParams(epsilon_schedule="cyclic").to_array()
+    constant = BehaviourParams(epsilon_schedule="constant", epsilon=0.2).to_record()
+    decay = BehaviourParams(epsilon_schedule="decay").to_record()
+    cyclic = BehaviourParams(epsilon_schedule="cyclic").to_record()
     assert epsilon_at(constant, 0) == epsilon_at(constant, 500) == pytest.approx(0.2)
     assert epsilon_at(decay, 0) == 1.0 and epsilon_at(decay, 1000) == pytest.approx(0.999**1000)
     assert [epsilon_at(cyclic, nu) for nu in (0, 25, 50, 100)] == pytest.approx([1, 0.5, 0, 1])

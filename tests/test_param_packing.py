@@ -45,39 +45,37 @@ def _distinct_values(fs, start, step):
 
 
 def test_every_behaviour_field_is_packed_at_its_own_slot():
-    """Give every copied field a different value: each must come out at PARAM_<its slot>."""
+    """Give every copied field a different value: each must come out in the record's field of
+    its slot."""
     fs = _plain_fields(BehaviourParams)
     assert len(fs) >= 20
     values = _distinct_values(fs, 0.5, 0.01)
     # keep the values valid: alpha in (0, 1], turn_min <= turn_max
     values["turn_max_rad"] = 3.0
-    p = BehaviourParams.for_robot(**values).to_array()
+    r = BehaviourParams.for_robot(**values).to_record()
     for f in fs:
-        index = getattr(L, "PARAM_" + packing.slot_name(f))
-        assert p[index] == values[f.name], f.name
+        assert getattr(r, packing.slot_name(f).lower()) == values[f.name], f.name
 
 
-def test_slots_are_distinct_and_fill_the_header():
-    indices = sorted(P.PARAM_INDICES.values())
-    assert indices == list(range(L.PARAM_HEADER_SIZE))
-    assert L.PARAM_N_ACTIONS == L.PARAM_HEADER_SIZE - 1
-    p = BehaviourParams.for_robot().to_array()
-    assert p.shape == (L.PARAM_HEADER_SIZE + 2 * BehaviourParams.for_robot().n_actions,)
-    assert p[L.PARAM_N_ACTIONS] == 6
+def test_the_record_has_a_field_per_slot_then_the_actions():
+    assert P.BehaviourRecord._fields == tuple(n.lower() for n in P.PARAM_SLOTS) + (
+        "action_length_m", "action_angle_rad")
+    r = BehaviourParams.for_robot().to_record()
+    assert r.n_actions == 6 and r.action_length_m.dtype == np.float64
 
 
 def test_choice_fields_pack_their_codes():
     p = BehaviourParams.for_robot(avoid_force="linear", wait_formula="linear",
                                   epsilon_schedule="constant", epsilon=0.3, epsilon_start=0.9,
-                                  q_first_update="reward", wait_on_arrival=0.0).to_array()
-    assert p[L.PARAM_AVOID_QUADRATIC] == 0.0
-    assert p[L.PARAM_WAIT_FORMULA] == L.WAIT_FORMULA_LINEAR
-    assert p[L.PARAM_WAIT_CONST] == pytest.approx(math.sqrt(25000.0))
-    assert p[L.PARAM_EPS_SCHEDULE] == L.EPS_CONSTANT
-    assert p[L.PARAM_EPS0] == 0.3  # the constant schedule packs epsilon ...
-    p = BehaviourParams.for_robot(epsilon_schedule="decay", epsilon=0.3, epsilon_start=0.9).to_array()
-    assert p[L.PARAM_EPS0] == 0.9  # ... the decaying one its start
-    assert p[L.PARAM_WAIT_ON_ARRIVAL] == 1.0
+                                  q_first_update="reward", wait_on_arrival=0.0).to_record()
+    assert p.avoid_quadratic == 0.0
+    assert p.wait_formula == L.WAIT_FORMULA_LINEAR
+    assert p.wait_const == pytest.approx(math.sqrt(25000.0))
+    assert p.eps_schedule == L.EPS_CONSTANT
+    assert p.eps0 == 0.3  # the constant schedule packs epsilon ...
+    p = BehaviourParams.for_robot(epsilon_schedule="decay", epsilon=0.3, epsilon_start=0.9).to_record()
+    assert p.eps0 == 0.9  # ... the decaying one its start
+    assert p.wait_on_arrival == 1.0
 
 
 def test_a_new_field_is_all_a_new_parameter_needs():
@@ -99,12 +97,13 @@ def test_a_new_field_is_all_a_new_parameter_needs():
             assert slots[name] == index
 
 
-def test_step_functions_read_only_slots_that_exist():
+def test_step_functions_read_only_record_fields_that_exist():
     used = set()
     for path in (ROOT / "controller" / "behaviours").glob("*.py"):
-        used |= set(re.findall(r"\bPARAM_[A-Z0-9_]+\b", path.read_text()))
-    used -= {"PARAM_SLOTS", "PARAM_INDICES"}
-    missing = sorted(name for name in used if not hasattr(L, name))
+        if path.name not in ("params.py", "param_options.py"):
+            used |= set(re.findall(r"\bparams\.(?!py\b)([a-z][a-z0-9_]*)\b", path.read_text()))
+    assert used, "the scan sees the step functions' reads"
+    missing = sorted(name for name in used if name not in P.BehaviourRecord._fields)
     assert not missing
 
 

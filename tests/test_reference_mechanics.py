@@ -167,7 +167,7 @@ def test_the_cue_centre_at_three_quarters_of_the_long_side():
 # -------------------------------------------------------------------------- behaviour mechanics
 def test_a_robot_blocked_on_the_cue_waits_as_after_a_meeting_and_off_the_cue_leaves_at_once():
     p = reference_params()
-    params = p.to_array()
+    params = p.to_record()
     state, cmd, q = new_state(), new_command(), np.zeros((1, 1))
     behaviour_step(algo_code("beeclust"), state, q, params, observe(floor=200.0, blocked=True),
                    draws(), cmd)
@@ -180,7 +180,7 @@ def test_a_robot_blocked_on_the_cue_waits_as_after_a_meeting_and_off_the_cue_lea
                    draws(), cmd)
     assert int(state[L.STATE_MODE]) == L.MODE_WALK and cmd[L.CMD_V_M_S] == p.u_max_m_s
     # and without the rule a blocked robot does not wait
-    params = reference_params(wait_when_blocked=0.0).to_array()
+    params = reference_params(wait_when_blocked=0.0).to_record()
     state, cmd = new_state(), new_command()
     behaviour_step(algo_code("beeclust"), state, q, params, observe(floor=200.0, blocked=True),
                    draws(), cmd)
@@ -188,7 +188,7 @@ def test_a_robot_blocked_on_the_cue_waits_as_after_a_meeting_and_off_the_cue_lea
 
 
 def test_after_a_wait_a_robot_turns_away_from_the_robot_in_range_with_the_highest_id():
-    params = reference_params().to_array()
+    params = reference_params().to_record()
     state, cmd, q = new_state(), new_command(), np.zeros((1, 1))
     state[L.STATE_MODE] = L.MODE_WAIT
     state[L.STATE_WAIT_UNTIL_S] = 5.0
@@ -204,7 +204,7 @@ def test_after_a_wait_a_robot_turns_away_from_the_robot_in_range_with_the_highes
 
 def test_an_action_ends_with_r_minus_1_when_the_world_turns_the_robot_away_from_a_wall():
     p = reference_params()
-    params = p.to_array()
+    params = p.to_record()
     state, cmd = new_state(), new_command()
     q = p.new_q_table()
     state[L.STATE_MODE] = L.MODE_GOTO
@@ -219,7 +219,7 @@ def test_an_action_ends_with_r_minus_1_when_the_world_turns_the_robot_away_from_
 
 def test_an_action_aimed_once_is_driven_straight_and_survives_a_forced_wait():
     p = reference_params()
-    params = p.to_array()
+    params = p.to_record()
     state, cmd = new_state(), new_command()
     q = p.new_q_table()
     state[L.STATE_MODE] = L.MODE_GOTO
@@ -238,7 +238,7 @@ def test_an_action_aimed_once_is_driven_straight_and_survives_a_forced_wait():
 
 def test_vdbe_lowers_a_states_epsilon_by_its_value_difference():
     p = reference_params()
-    params = p.to_array()
+    params = p.to_record()
     state = new_state()
     q = p.new_q_table()
     update_q(q, 3, 7, 200.0, params, state)

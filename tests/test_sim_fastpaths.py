@@ -74,17 +74,17 @@ def test_wrapping_an_angle_gives_the_general_formulas_bits_compiled():
 def _steer_general(goal_x, goal_y, goal_dist_m, px, py, params, dt_s):
     """steer() without its clear-path shortcut, the obstacle force given."""
     norm = math.sqrt(goal_x * goal_x + goal_y * goal_y)
-    beta = params[L.PARAM_AVOID_BETA]
+    beta = params.avoid_beta
     ax = goal_x / norm + beta * px
     ay = goal_y / norm + beta * py
     e = (0.0 if ax > 0.0 else math.pi) if ay == 0.0 else math.atan2(ay, ax)
-    limit = params[L.PARAM_OMEGA_MAX_RAD_S]
-    omega = min(max(params[L.PARAM_KP_HEADING] * e, -limit), limit)
+    limit = params.omega_max_rad_s
+    omega = min(max(params.kp_heading_per_s * e, -limit), limit)
     if ax <= 0.0:
         return 0.0, omega
     cos_e = ax / math.sqrt(ax * ax + ay * ay)
-    gamma = params[L.PARAM_AVOID_GAMMA]
-    v = cos_e * params[L.PARAM_U_MAX_M_S] if gamma == 1.0 else cos_e**gamma * params[L.PARAM_U_MAX_M_S]
+    gamma = params.avoid_gamma
+    v = cos_e * params.u_max_m_s if gamma == 1.0 else cos_e**gamma * params.u_max_m_s
     if dt_s > 0.0 and v * dt_s > goal_dist_m:
         v = goal_dist_m / dt_s
     return v, omega
@@ -94,8 +94,8 @@ def _steer_general(goal_x, goal_y, goal_dist_m, px, py, params, dt_s):
 @pytest.mark.parametrize("goal", [(1.0, 0.0, math.inf), (0.25, 0.0, 0.25), (1.0, 0.0, 0.01),
                                   (3.0, 0.0, 3.0), (1.0, 1e-3, 1.0), (-1.0, 0.0, 1.0)])
 def test_a_robot_on_a_clear_path_steers_exactly_as_the_general_formula_says(goal, gamma):
-    params = BehaviourParams.for_simulation(5.0, 10.0).to_array()
-    params[L.PARAM_AVOID_GAMMA] = gamma
+    params = BehaviourParams.for_simulation(5.0, 10.0).to_record()
+    params = params._replace(avoid_gamma=gamma)
     obs = new_observation()
     obs[L.OBS_DT_S] = 0.512
     goal_x, goal_y, dist = goal
@@ -104,21 +104,21 @@ def test_a_robot_on_a_clear_path_steers_exactly_as_the_general_formula_says(goal
 
 
 def test_walking_with_a_clear_path_is_full_speed_straight_ahead():
-    params = BehaviourParams.for_simulation(5.0, 10.0).to_array()
+    params = BehaviourParams.for_simulation(5.0, 10.0).to_record()
     obs = new_observation()
     obs[L.OBS_DT_S] = 0.512
     v, omega = steer(1.0, 0.0, math.inf, obs, params)
-    assert v == params[L.PARAM_U_MAX_M_S]
+    assert v == params.u_max_m_s
     assert omega == 0.0
 
 
 def test_a_wall_ahead_still_bends_the_walk_as_the_general_formula_says():
-    params = BehaviourParams.for_simulation(5.0, 10.0).to_array()
+    params = BehaviourParams.for_simulation(5.0, 10.0).to_record()
     obs = new_observation()
     obs[L.OBS_DT_S] = 0.512
     obs[L.OBS_RNB_CLASS + 1] = L.RNB_CLASS_OBSTACLE  # front-left, 45 deg
     obs[L.OBS_RNB_RANGE_M + 1] = 0.04
-    sigma_d = params[L.PARAM_AVOID_DESIRED_M]
+    sigma_d = params.avoid_desired_m
     f = -((0.04 - sigma_d) ** 2) / (sigma_d * sigma_d)
     px = f * math.cos(2.0 * math.pi / 8) / 8
     py = f * math.sin(2.0 * math.pi / 8) / 8

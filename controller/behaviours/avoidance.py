@@ -20,15 +20,6 @@ from .layout import (
     OBS_DT_S,
     OBS_RNB_CLASS,
     OBS_RNB_RANGE_M,
-    PARAM_AVOID_BETA,
-    PARAM_AVOID_DESIRED_M,
-    PARAM_AVOID_GAMMA,
-    PARAM_AVOID_QUADRATIC,
-    PARAM_AVOID_RANGE_M,
-    PARAM_KP_HEADING,
-    PARAM_OMEGA_MAX_RAD_S,
-    PARAM_TURN_TOL_RAD,
-    PARAM_U_MAX_M_S,
     RNB_CLASS_OBSTACLE,
 )
 
@@ -84,9 +75,9 @@ def steer(goal_x, goal_y, goal_dist_m, obs, params):
     step (pass inf when walking with no target). Written to need no trigonometry when the way
     is clear and the goal is straight ahead, the most common step by far in a simulation.
     """
-    px, py = obstacle_force(obs, params[PARAM_AVOID_RANGE_M], params[PARAM_AVOID_DESIRED_M],
-                            params[PARAM_AVOID_QUADRATIC] != 0.0)
-    beta = params[PARAM_AVOID_BETA]
+    px, py = obstacle_force(obs, params.avoid_range_m, params.avoid_desired_m,
+                            params.avoid_quadratic != 0.0)
+    beta = params.avoid_beta
     if goal_x == 1.0 and goal_y == 0.0:
         # the walk's goal: already a unit vector (x / sqrt(x * x) would give the same bits)
         ax = 1.0 + beta * px
@@ -98,8 +89,8 @@ def steer(goal_x, goal_y, goal_dist_m, obs, params):
     if ax == 1.0 and ay == 0.0:
         # Clear path straight ahead, the most common step by far: e = 0 and cos(e) = 1
         # exactly, so skip the square root and divisions of the general case below.
-        omega = clamp_turn_rate(params[PARAM_KP_HEADING] * 0.0, params[PARAM_OMEGA_MAX_RAD_S])
-        v = params[PARAM_U_MAX_M_S]
+        omega = clamp_turn_rate(params.kp_heading_per_s * 0.0, params.omega_max_rad_s)
+        v = params.u_max_m_s
         dt = obs[OBS_DT_S]
         if dt > 0.0 and v * dt > goal_dist_m:
             v = goal_dist_m / dt
@@ -110,15 +101,15 @@ def steer(goal_x, goal_y, goal_dist_m, obs, params):
         e = 0.0 if ax > 0.0 else math.pi
     else:
         e = math.atan2(ay, ax)
-    omega = clamp_turn_rate(params[PARAM_KP_HEADING] * e, params[PARAM_OMEGA_MAX_RAD_S])
+    omega = clamp_turn_rate(params.kp_heading_per_s * e, params.omega_max_rad_s)
     if ax <= 0.0:  # |e| >= pi/2: turn in place
         return 0.0, omega
     cos_e = ax / math.sqrt(ax * ax + ay * ay)
-    gamma = params[PARAM_AVOID_GAMMA]
+    gamma = params.avoid_gamma
     if gamma == 1.0:
-        v = cos_e * params[PARAM_U_MAX_M_S]
+        v = cos_e * params.u_max_m_s
     else:
-        v = cos_e**gamma * params[PARAM_U_MAX_M_S]
+        v = cos_e**gamma * params.u_max_m_s
     dt = obs[OBS_DT_S]
     if dt > 0.0 and v * dt > goal_dist_m:
         v = goal_dist_m / dt
@@ -129,9 +120,9 @@ def steer(goal_x, goal_y, goal_dist_m, obs, params):
 def turn_towards(target_heading_rad, heading_rad, params):
     """Turn rate of an in-place turn towards an odometric heading, and whether it is done."""
     e = wrap_angle_rad(target_heading_rad - heading_rad)
-    if abs(e) <= params[PARAM_TURN_TOL_RAD]:
+    if abs(e) <= params.turn_tol_rad:
         return 0.0, True
-    return clamp_turn_rate(params[PARAM_KP_HEADING] * e, params[PARAM_OMEGA_MAX_RAD_S]), False
+    return clamp_turn_rate(params.kp_heading_per_s * e, params.omega_max_rad_s), False
 
 
 @jitable

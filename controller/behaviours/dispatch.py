@@ -39,10 +39,6 @@ from .layout import (
     OBS_FLOOR,
     OBS_RNB_ID,
     OBS_T_S,
-    PARAM_CUE_THRESHOLD,
-    PARAM_ENCOUNTER_RANGE_M,
-    PARAM_SHARING_RULE,
-    PARAM_WAIT_WHEN_BLOCKED,
     RAND_ANGLE,
     RAND_DECIDE,
     SHARE_CUE_MAX_ALL,
@@ -61,21 +57,21 @@ from .walk import walk_step
 def behaviour_step(algo_code, state, q, params, obs, rand, cmd):
     """One control step of the algorithm `algo_code` (ALGO_*); see each module for its rules."""
     clear_social_outputs(cmd)
-    cue = on_cue(obs[OBS_FLOOR], params[PARAM_CUE_THRESHOLD])
+    cue = on_cue(obs[OBS_FLOOR], params.cue_threshold)
     if algo_code == ALGO_LBA:
         lba_observe(state, obs, params, rand, cue)
     mode = int(state[STATE_MODE])
-    if obs[OBS_BLOCKED] != 0.0 and mode != MODE_WAIT and params[PARAM_WAIT_WHEN_BLOCKED] != 0.0:
+    if obs[OBS_BLOCKED] != 0.0 and mode != MODE_WAIT and params.wait_when_blocked != 0.0:
         wait_blocked(state, obs, params)  # the move was not made: a forced wait
         mode = MODE_WAIT
     sector = robot_to_meet(obs, mode, obs[OBS_T_S], state[STATE_IGNORE_ROBOTS_UNTIL_S],
-                           params[PARAM_ENCOUNTER_RANGE_M], state[STATE_PARTNER_ID])
+                           params.encounter_range_m, state[STATE_PARTNER_ID])
     if social_active(mode, sector):
         social = social_step(state, obs, params, rand, cmd, sector)
         if mode == MODE_GOTO:
             end_action(state, obs, False)  # a meeting ends an action (or a return), no reward
         if ALGO_SHARES[algo_code]:
-            rule = int(params[PARAM_SHARING_RULE])
+            rule = int(params.sharing_rule)
             if rule == SHARE_PAIR_MAX_AT_WAIT and social == SOCIAL_WAIT_STARTED:
                 cmd[CMD_SHARE] = 1.0
             elif rule == SHARE_MEET_AVERAGE and sector >= 0 and mode != MODE_WAIT and mode != MODE_TURN:
@@ -89,7 +85,7 @@ def behaviour_step(algo_code, state, q, params, obs, rand, cmd):
         lba_free_step(state, obs, params, rand, cmd, cue)
     else:
         learning_free_step(state, q, params, obs, rand, cmd)
-    if ALGO_SHARES[algo_code] and cue and int(params[PARAM_SHARING_RULE]) == SHARE_CUE_MAX_ALL:
+    if ALGO_SHARES[algo_code] and cue and int(params.sharing_rule) == SHARE_CUE_MAX_ALL:
         cmd[CMD_SHARE] = 1.0  # on the cue: in the pool of tables every robot on the cue maxes over
     state[STATE_ON_CUE_PREV] = 1.0 if cue else 0.0
 

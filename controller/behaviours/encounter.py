@@ -34,18 +34,6 @@ from .layout import (
     OBS_RNB_ID,
     OBS_RNB_RANGE_M,
     OBS_T_S,
-    PARAM_CUE_THRESHOLD,
-    PARAM_ENCOUNTER_COOLDOWN_S,
-    PARAM_ENCOUNTER_RANGE_M,
-    PARAM_GOTO_AIM_ONCE,
-    PARAM_TURN_AND_MOVE,
-    PARAM_TURN_AWAY_IN_RANGE,
-    PARAM_TURN_MAX_RAD,
-    PARAM_TURN_MIN_RAD,
-    PARAM_U_MAX_M_S,
-    PARAM_W_MAX_S,
-    PARAM_WAIT_CONST,
-    PARAM_WAIT_FORMULA,
     RAND_ANGLE,
     RNB_CLASS_ROBOT,
     STATE_ACTION,
@@ -76,11 +64,11 @@ def wait_time_s(intensity, params):
     """BEECLUST waiting time for a meeting at floor intensity I."""
     if intensity <= 0.0:
         return 0.0
-    c = params[PARAM_WAIT_CONST]
-    if int(params[PARAM_WAIT_FORMULA]) == WAIT_FORMULA_LINEAR:
-        return params[PARAM_W_MAX_S] * intensity / (intensity + c)
+    c = params.wait_const
+    if int(params.wait_formula) == WAIT_FORMULA_LINEAR:
+        return params.w_max_s * intensity / (intensity + c)
     i2 = intensity * intensity
-    return params[PARAM_W_MAX_S] * i2 / (i2 + c)
+    return params.w_max_s * i2 / (i2 + c)
 
 
 @hot_jitable
@@ -117,11 +105,11 @@ def start_turn(state, target_heading_rad, after_encounter):
 @jitable
 def meet_robot(state, obs, params, rand, sector):
     """React to the robot in `sector`; True when the robot starts waiting on the cue."""
-    turn = params[PARAM_TURN_MIN_RAD] + rand[RAND_ANGLE] * (
-        params[PARAM_TURN_MAX_RAD] - params[PARAM_TURN_MIN_RAD]
+    turn = params.turn_min_rad + rand[RAND_ANGLE] * (
+        params.turn_max_rad - params.turn_min_rad
     )
     start_turn(state, obs[OBS_ODO_THETA_RAD] + sector_bearing_rad(sector) + turn, True)
-    if on_cue(obs[OBS_FLOOR], params[PARAM_CUE_THRESHOLD]):
+    if on_cue(obs[OBS_FLOOR], params.cue_threshold):
         state[STATE_MODE] = MODE_WAIT
         state[STATE_WAIT_UNTIL_S] = obs[OBS_T_S] + wait_time_s(obs[OBS_FLOOR], params)
         state[STATE_PARTNER_ID] = obs[OBS_RNB_ID + sector]
@@ -138,7 +126,7 @@ def wait_alone(state, obs, params, u_angle):
     The same wait time as after a meeting; the turn-away afterwards is relative to the robot's
     own heading, as there is no other robot's bearing to turn from.
     """
-    turn = params[PARAM_TURN_MIN_RAD] + u_angle * (params[PARAM_TURN_MAX_RAD] - params[PARAM_TURN_MIN_RAD])
+    turn = params.turn_min_rad + u_angle * (params.turn_max_rad - params.turn_min_rad)
     start_turn(state, obs[OBS_ODO_THETA_RAD] + turn, True)
     state[STATE_MODE] = MODE_WAIT
     state[STATE_WAIT_UNTIL_S] = obs[OBS_T_S] + wait_time_s(obs[OBS_FLOOR], params)
@@ -168,7 +156,7 @@ def wait_blocked(state, obs, params):
     aggregate(forced=True)). A running action is suspended when actions aim once (it goes on
     after the wait, as in the simulator), else it ends without a reward."""
     if int(state[STATE_MODE]) == MODE_GOTO:
-        if params[PARAM_GOTO_AIM_ONCE] != 0.0:
+        if params.goto_aim_once != 0.0:
             state[STATE_RESUME_GOTO] = 1.0
         else:
             state[STATE_ACTION] = -1.0
@@ -188,17 +176,17 @@ def turn_away_step(state, obs, params, cmd, u_angle):
     if int(state[STATE_MODE]) == MODE_WAIT:
         state[STATE_MODE] = MODE_TURN
         state[STATE_PARTNER_ID] = NO_ROBOT
-        if params[PARAM_TURN_AWAY_IN_RANGE] != 0.0:
-            k = highest_id_robot_sector(obs, params[PARAM_ENCOUNTER_RANGE_M])
+        if params.turn_away_in_range != 0.0:
+            k = highest_id_robot_sector(obs, params.encounter_range_m)
             if k >= 0:
-                turn = params[PARAM_TURN_MIN_RAD] + u_angle * (
-                    params[PARAM_TURN_MAX_RAD] - params[PARAM_TURN_MIN_RAD])
+                turn = params.turn_min_rad + u_angle * (
+                    params.turn_max_rad - params.turn_min_rad)
                 state[STATE_TURN_TARGET_RAD] = obs[OBS_ODO_THETA_RAD] + sector_bearing_rad(k) + turn
     omega, done = turn_towards(state[STATE_TURN_TARGET_RAD], obs[OBS_ODO_THETA_RAD], params)
     cmd[CMD_V_M_S] = 0.0
     cmd[CMD_OMEGA_RAD_S] = omega
-    if params[PARAM_TURN_AND_MOVE] != 0.0:
-        cmd[CMD_V_M_S] = params[PARAM_U_MAX_M_S]
+    if params.turn_and_move != 0.0:
+        cmd[CMD_V_M_S] = params.u_max_m_s
         done = True
     if done:
         state[STATE_MODE] = MODE_WALK
@@ -207,7 +195,7 @@ def turn_away_step(state, obs, params, cmd, u_angle):
             state[STATE_RESUME_GOTO] = 0.0
             state[STATE_MODE] = MODE_GOTO
         if state[STATE_IGNORE_ROBOTS_UNTIL_S] == math.inf:
-            state[STATE_IGNORE_ROBOTS_UNTIL_S] = t + params[PARAM_ENCOUNTER_COOLDOWN_S]
+            state[STATE_IGNORE_ROBOTS_UNTIL_S] = t + params.encounter_cooldown_s
 
 
 @hot_jitable

@@ -17,12 +17,6 @@ from .layout import (
     EPS_COUNT_UPDATES,
     EPS_DECAY,
     EPS_VDBE,
-    PARAM_EPS0,
-    PARAM_EPS_DECAY,
-    PARAM_EPS_MIN,
-    PARAM_EPS_PERIOD,
-    PARAM_EPS_SCHEDULE,
-    PARAM_EPSILON_COUNTS,
     STATE_LM_CHANGES,
     STATE_N_UPDATES,
     STATE_VDBE_EPS,
@@ -33,16 +27,16 @@ from .params import EPS_SCHEDULE_NAMES  # noqa: F401  (the schedules' names, re-
 @jitable
 def epsilon_at(params, nu):
     """Exploration probability for the nu-th landmark change (nu = 0, 1, ...)."""
-    schedule = int(params[PARAM_EPS_SCHEDULE])
+    schedule = int(params.eps_schedule)
     if schedule == EPS_CONSTANT:
-        eps = params[PARAM_EPS0]
+        eps = params.eps0
     elif schedule == EPS_DECAY:
-        eps = params[PARAM_EPS0] * params[PARAM_EPS_DECAY] ** nu
+        eps = params.eps0 * params.eps_decay ** nu
     else:
         # Cyclic: starts fully exploring, becomes greedy at nu = p/2 and explores again at nu = p,
         # so a swarm keeps re-checking its table when the world (or its neighbours) change.
-        eps = 0.5 * (1.0 + math.cos(2.0 * math.pi * nu / params[PARAM_EPS_PERIOD]))
-    floor = params[PARAM_EPS_MIN]
+        eps = 0.5 * (1.0 + math.cos(2.0 * math.pi * nu / params.eps_period))
+    floor = params.eps_min
     eps = max(eps, floor)
     eps = min(eps, 1.0)
     return eps
@@ -53,9 +47,9 @@ def epsilon_at(params, nu):
 def epsilon_for(params, state, row):
     """Exploration probability of a choice in Q-table row `row`: VDBE's epsilon of that state,
     else the schedule at nu (actions started, or Q updates with epsilon_counts = "updates")."""
-    if int(params[PARAM_EPS_SCHEDULE]) == EPS_VDBE:
-        eps = max(state[STATE_VDBE_EPS + row], params[PARAM_EPS_MIN])
+    if int(params.eps_schedule) == EPS_VDBE:
+        eps = max(state[STATE_VDBE_EPS + row], params.eps_min)
         return min(eps, 1.0)
-    if int(params[PARAM_EPSILON_COUNTS]) == EPS_COUNT_UPDATES:
+    if int(params.epsilon_counts) == EPS_COUNT_UPDATES:
         return epsilon_at(params, state[STATE_N_UPDATES])
     return epsilon_at(params, state[STATE_LM_CHANGES])

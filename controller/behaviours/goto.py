@@ -26,14 +26,6 @@ from .layout import (
     OBS_ODO_Y_M,
     OBS_T_S,
     OBS_WALL_HIT,
-    PARAM_ACTION_TIMEOUT_EXTRA_S,
-    PARAM_ACTION_TIMEOUT_FACTOR,
-    PARAM_ARRIVE_TOL_M,
-    PARAM_GOTO_AIM_ONCE,
-    PARAM_HIT_RANGE_M,
-    PARAM_KP_HEADING,
-    PARAM_OMEGA_MAX_RAD_S,
-    PARAM_U_MAX_M_S,
     STATE_ACTION,
     STATE_ACTION_DEADLINE_S,
     STATE_ACTION_ROW,
@@ -74,14 +66,14 @@ def start_goto(state, target_x_m, target_y_m, obs, params):
     state[STATE_TARGET_X_M] = target_x_m
     state[STATE_TARGET_Y_M] = target_y_m
     path_m = distance_to_target_m(state, obs)
-    factor = params[PARAM_ACTION_TIMEOUT_FACTOR]
+    factor = params.action_timeout_factor
     if factor == math.inf:  # no deadline: the action runs until it arrives, hits or meets
         state[STATE_ACTION_DEADLINE_S] = math.inf
         return
     state[STATE_ACTION_DEADLINE_S] = (
         obs[OBS_T_S]
-        + factor * path_m / params[PARAM_U_MAX_M_S]
-        + params[PARAM_ACTION_TIMEOUT_EXTRA_S]
+        + factor * path_m / params.u_max_m_s
+        + params.action_timeout_extra_s
     )
 
 
@@ -110,14 +102,14 @@ def aim_at_target(state, obs, params):
     world's instant turns, K_p = 1/dt and no turn-rate limit the turn is made outright)."""
     gx, gy, _ = target_in_robot_frame(state, obs)
     e = math.atan2(gy, gx) if gy != 0.0 or gx < 0.0 else 0.0
-    return params[PARAM_U_MAX_M_S], clamp_turn_rate(params[PARAM_KP_HEADING] * e,
-                                                     params[PARAM_OMEGA_MAX_RAD_S])
+    return params.u_max_m_s, clamp_turn_rate(params.kp_heading_per_s * e,
+                                                     params.omega_max_rad_s)
 
 
 @jitable
 def start_steering(state, obs, params):
     """The command of an action's (or a return's) first step."""
-    if params[PARAM_GOTO_AIM_ONCE] != 0.0:
+    if params.goto_aim_once != 0.0:
         return aim_at_target(state, obs, params)
     return steer_to_target(state, obs, params)
 
@@ -135,15 +127,15 @@ def goto_progress(state, obs, params, cmd):
     if obs[OBS_WALL_HIT] != 0.0:
         return GOTO_HIT  # the world turned the robot away from a wall (its wall reflection)
     gx, gy, dist = target_in_robot_frame(state, obs)
-    if dist <= params[PARAM_ARRIVE_TOL_M]:
+    if dist <= params.arrive_tol_m:
         return GOTO_ARRIVED
-    hit_range = params[PARAM_HIT_RANGE_M]
+    hit_range = params.hit_range_m
     if hit_range > 0.0 and gx > abs(gy) and front_obstacle_m(obs) <= hit_range:
         return GOTO_HIT
     if obs[OBS_T_S] >= state[STATE_ACTION_DEADLINE_S]:
         return GOTO_TIMEOUT
-    if params[PARAM_GOTO_AIM_ONCE] != 0.0:
-        cmd[CMD_V_M_S] = params[PARAM_U_MAX_M_S]  # straight on, as aimed when the action started
+    if params.goto_aim_once != 0.0:
+        cmd[CMD_V_M_S] = params.u_max_m_s  # straight on, as aimed when the action started
         cmd[CMD_OMEGA_RAD_S] = 0.0
         return GOTO_RUNNING
     cmd[CMD_V_M_S], cmd[CMD_OMEGA_RAD_S] = steer(gx, gy, dist, obs, params)

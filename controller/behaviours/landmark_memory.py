@@ -32,7 +32,6 @@ from .layout import (
     OBS_LM_INDEX,
     OBS_ODO_X_M,
     OBS_ODO_Y_M,
-    PARAM_WAIT_ON_ARRIVAL,
     RAND_ANGLE,
     RAND_DECIDE,
     STATE_LAST_LM,
@@ -81,7 +80,7 @@ def remembered_cue_target(state):
 def lba_observe(state, obs, params, rand, cue):
     """Every step, before encounters: track the landmark in view and remember cue entries.
 
-    A return that enters the cue is over; with PARAM_WAIT_ON_ARRIVAL the robot waits there.
+    A return that enters the cue is over; with params.wait_on_arrival the robot waits there.
     """
     lm = int(obs[OBS_LM_INDEX])
     if lm != NO_LANDMARK:
@@ -92,7 +91,7 @@ def lba_observe(state, obs, params, rand, cue):
         remember_cue(state, obs)
         if int(state[STATE_MODE]) == MODE_GOTO:
             end_action(state, obs, True)  # the return found the cue: done
-            if params[PARAM_WAIT_ON_ARRIVAL] != 0.0:
+            if params.wait_on_arrival != 0.0:
                 wait_alone(state, obs, params, rand[RAND_ANGLE])
 
 

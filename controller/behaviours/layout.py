@@ -9,7 +9,6 @@ int so numba folds it into a constant. The table is pinned by docs/design/contra
 from __future__ import annotations
 
 from . import algorithms as _algorithms
-from . import params as _params
 from .params import (  # noqa: F401  (re-exported: the step functions read them from here)
     EPS_CONSTANT,
     EPS_COUNT_UPDATES,
@@ -118,11 +117,7 @@ STATE_VDBE_EPS = 26  # + row, row < VDBE_MAX_STATES: VDBE's epsilon of each stat
 STATE_SIZE = STATE_VDBE_EPS + VDBE_MAX_STATES
 
 # ---------------------------------------------------------------------------------------------
-# Parameter array (built by kobot.controller.behaviours.params.BehaviourParams.to_array()). The
-# indices are derived from BehaviourParams' fields (see kobot.controller.packing): a new number
-# field `foo_s` is packed at PARAM_ + FOO_S with no edit here. Each field's comment in params.py says
-# what it means; the choice codes (WAIT_FORMULA_*, EPS_*, Q_FIRST_*) are defined there too.
-PARAM_ACTION_ANGLE_RAD = _params.PARAM_ACTION_ANGLE_RAD
-PARAM_ACTION_LENGTH_M = _params.PARAM_ACTION_LENGTH_M
-PARAM_HEADER_SIZE = _params.PARAM_HEADER_SIZE
-globals().update(_params.PARAM_INDICES)
+# Parameters: a typed record, kobot.controller.behaviours.params.BehaviourRecord, built by
+# BehaviourParams.to_record(); a step reads ``params.w_max_s``. A new number field `foo_s` of
+# BehaviourParams is the record's field ``foo_s`` with no edit here. The choice codes
+# (WAIT_FORMULA_*, EPS_*, Q_FIRST_*, SHARE_*) are defined in params.py and re-exported above.

@@ -39,14 +39,6 @@ from .layout import (
     OBS_ODO_X_M,
     OBS_ODO_Y_M,
     OBS_T_S,
-    PARAM_ACT_ON_ANY_LANDMARK,
-    PARAM_ACTION_ANGLE_RAD,
-    PARAM_ACTION_LENGTH_M,
-    PARAM_CUE_THRESHOLD,
-    PARAM_FORGET_LM,
-    PARAM_NO_LM_ACTION_S,
-    PARAM_Q_GREEDY_ZERO,
-    PARAM_WAIT_ON_ARRIVAL,
     RAND_ANGLE,
     RAND_DECIDE,
     RAND_PICK,
@@ -66,8 +58,8 @@ REWARD_HIT = -1.0
 
 @jitable
 def action_target(params, action, origin_x_m, origin_y_m, normal_rad):
-    length = params[PARAM_ACTION_LENGTH_M + 2 * action]
-    direction = normal_rad - 0.5 * math.pi + params[PARAM_ACTION_ANGLE_RAD + 2 * action]
+    length = params.action_length_m[action]
+    direction = normal_rad - 0.5 * math.pi + params.action_angle_rad[action]
     return origin_x_m + length * math.cos(direction), origin_y_m + length * math.sin(direction)
 
 
@@ -75,7 +67,7 @@ def action_target(params, action, origin_x_m, origin_y_m, normal_rad):
 def maybe_start_action(state, q, params, obs, rand, cmd):
     """In MODE_WALK: start an action when a new landmark is in view; True when one started.
 
-    The "no landmark" row (the last one) is used only when PARAM_NO_LM_ACTION_S > 0: after walking
+    The "no landmark" row (the last one) is used only when params.no_lm_action_s > 0: after walking
     that long off the cue without a landmark, the robot acts from its own pose, its heading
     taking the place of the marker's normal.
     """
@@ -83,14 +75,14 @@ def maybe_start_action(state, q, params, obs, rand, cmd):
     lm = int(obs[OBS_LM_INDEX])
     t = obs[OBS_T_S]
     if lm >= 0 and lm < no_lm_row and (lm != int(state[STATE_LAST_LM])
-                                       or params[PARAM_ACT_ON_ANY_LANDMARK] != 0.0):
+                                       or params.act_on_any_landmark != 0.0):
         row = lm
         origin_x, origin_y, normal = landmark_in_odometry(obs)
     elif (
         lm < 0
-        and params[PARAM_NO_LM_ACTION_S] > 0.0
-        and t - state[STATE_WALK_SINCE_S] >= params[PARAM_NO_LM_ACTION_S]
-        and not on_cue(obs[OBS_FLOOR], params[PARAM_CUE_THRESHOLD])
+        and params.no_lm_action_s > 0.0
+        and t - state[STATE_WALK_SINCE_S] >= params.no_lm_action_s
+        and not on_cue(obs[OBS_FLOOR], params.cue_threshold)
     ):
         row = no_lm_row
         origin_x = obs[OBS_ODO_X_M]
@@ -99,7 +91,7 @@ def maybe_start_action(state, q, params, obs, rand, cmd):
     else:
         return False
     eps = epsilon_for(params, state, row)
-    if params[PARAM_Q_GREEDY_ZERO] != 0.0:
+    if params.q_greedy_zero != 0.0:
         action = choose_action_empty_as_zero(q, row, eps, rand[RAND_DECIDE], rand[RAND_PICK])
     else:
         action = choose_action(q, row, eps, rand[RAND_DECIDE], rand[RAND_PICK])
@@ -130,8 +122,8 @@ def learning_free_step(state, q, params, obs, rand, cmd):
         end_action(state, obs, True)
         if (
             outcome == GOTO_ARRIVED
-            and params[PARAM_WAIT_ON_ARRIVAL] != 0.0
-            and on_cue(obs[OBS_FLOOR], params[PARAM_CUE_THRESHOLD])
+            and params.wait_on_arrival != 0.0
+            and on_cue(obs[OBS_FLOOR], params.cue_threshold)
         ):
             wait_alone(state, obs, params, rand[RAND_ANGLE])
             cmd[CMD_V_M_S] = 0.0
@@ -140,9 +132,9 @@ def learning_free_step(state, q, params, obs, rand, cmd):
             return
     # Most steps see no landmark: skip the (six-array) call then, unless the "no landmark"
     # state is in use.
-    if obs[OBS_LM_INDEX] < 0 and params[PARAM_FORGET_LM] != 0.0:
+    if obs[OBS_LM_INDEX] < 0 and params.forget_lm != 0.0:
         state[STATE_LAST_LM] = NO_LANDMARK  # out of view: the next sighting is a new state
-    may_act = obs[OBS_LM_INDEX] >= 0 or params[PARAM_NO_LM_ACTION_S] > 0.0
+    may_act = obs[OBS_LM_INDEX] >= 0 or params.no_lm_action_s > 0.0
     if not (may_act and maybe_start_action(state, q, params, obs, rand, cmd)):
         cmd[CMD_V_M_S], cmd[CMD_OMEGA_RAD_S] = walk_step(
             state, obs, params, rand[RAND_DECIDE], rand[RAND_ANGLE]

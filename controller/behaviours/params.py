@@ -1,4 +1,4 @@
-"""Behaviour parameters: one documented dataclass, packed into the flat `params` array.
+"""Behaviour parameters: one documented dataclass, and the typed record the step functions read.
 
 SI units throughout (m, s, rad). Every point where the source is ambiguous is a field here with
 its default and the reason in README.md. Build with ``BehaviourParams.for_simulation(w, h)`` (the
@@ -12,9 +12,10 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
+from collections import namedtuple
 from dataclasses import dataclass, fields
 
-from kobot.controller.packing import pack_fields, packed, prefixed, slot_layout, unpacked
+from kobot.controller.packing import pack_fields, packed, slot_layout, unpacked
 from kobot.protocol.generated.robot import AXLE_M, TRACK_SPEED_MAX_M_S
 
 # --- codes of the choice-valued parameters (read by the compiled step functions through layout)
@@ -200,7 +201,7 @@ class BehaviourParams:
     u_max_m_s: float = 0.12  # top linear speed on 5 V
     omega_max_rad_s: float = 0.8  # turn rate limit used in the experiments
     #: omega = K_p e; K_p dt < 1 at dt = 0.512 s, so no overshoot
-    kp_heading_per_s: float = packed(1.5, slot="KP_HEADING")
+    kp_heading_per_s: float = 1.5
     # --- obstacle avoidance (virtual force)
     avoid_range_m: float = 0.3  # obstacles closer than this push
     avoid_desired_m: float = 0.3  # sigma_d, also the normaliser C = sigma_d^2 (or sigma_d)
@@ -448,30 +449,30 @@ class BehaviourParams:
 
         return np.full((self.n_states, self.n_actions), np.nan)
 
-    def to_array(self):
-        """The float64 `params` array of the step functions (indices PARAM_* in layout.py)."""
+    def to_record(self):
+        """The typed record the step functions read (``params.w_max_s``): one float per packed
+        field (choices as their codes), then the action set as two arrays. A namedtuple, so the
+        Pi reads it interpreted and numba compiles its fields to constants-in-registers."""
         import numpy as np
 
-        p = np.zeros(PARAM_HEADER_SIZE + 2 * self.n_actions)
-        pack_fields(self, p, PARAM_SLOTS)
-        p[PARAM_SLOTS["N_ACTIONS"]] = self.n_actions
-        for i in range(self.n_actions):
-            length, angle = self.action(i)
-            p[PARAM_ACTION_LENGTH_M + 2 * i] = length
-            p[PARAM_ACTION_ANGLE_RAD + 2 * i] = angle
-        return p
+        values = [0.0] * len(PARAM_SLOTS)
+        pack_fields(self, values, PARAM_SLOTS)
+        values[PARAM_SLOTS["N_ACTIONS"]] = float(self.n_actions)
+        actions = [self.action(i) for i in range(self.n_actions)]
+        return BehaviourRecord(*values,
+                               np.array([a[0] for a in actions], dtype=np.float64),
+                               np.array([a[1] for a in actions], dtype=np.float64))
 
 
-# --- the packed layout, derived from the fields above ----------------------------------------------
-#: {slot name: index}: every packed field in declaration order, then the number of actions.
+# --- the record, derived from the fields above -----------------------------------------------------
+#: {slot name: position}: every packed field in declaration order, then the number of actions.
 PARAM_SLOTS = slot_layout(BehaviourParams, extra=("N_ACTIONS",))
-#: the same as module constants PARAM_<SLOT> (re-exported by layout.py for the step functions)
-PARAM_INDICES = prefixed(PARAM_SLOTS, "PARAM_")
-PARAM_HEADER_SIZE = len(PARAM_SLOTS)
-# Then, for action i: length at PARAM_HEADER_SIZE + 2*i (m), angle at PARAM_HEADER_SIZE + 2*i + 1
-# (rad, from the wall direction: pi/2 is straight along the marker's normal, into the arena).
-PARAM_ACTION_LENGTH_M = PARAM_HEADER_SIZE
-PARAM_ACTION_ANGLE_RAD = PARAM_HEADER_SIZE + 1
+#: What a behaviour step gets as ``params``: a field per slot (its name in lower case, e.g.
+#: ``w_max_s``, ``eps_schedule``), then action i's length (m) and angle (rad, from the wall
+#: direction: pi/2 is straight along the marker's normal, into the arena).
+BehaviourRecord = namedtuple(
+    "BehaviourRecord", [name.lower() for name in PARAM_SLOTS] + ["action_length_m", "action_angle_rad"],
+    module=__name__)
 
 
 # --- command line --------------------------------------------------------------------------------

@@ -14,10 +14,6 @@ from kobot.controller.jit import jitable
 
 from .layout import (
     EPS_VDBE,
-    PARAM_ALPHA,
-    PARAM_EPS_SCHEDULE,
-    PARAM_Q_FIRST,
-    PARAM_VDBE_SIGMA,
     Q_FIRST_TAKE_REWARD,
     STATE_LAST_REWARD,
     STATE_N_UPDATES,
@@ -94,10 +90,10 @@ def choose_action_empty_as_zero(q, row, epsilon, u_decide, u_pick):
 @jitable
 def update_q(q, row, action, reward, params, state):
     """Q(s, a) <- (1 - alpha) Q(s, a) + alpha r (gamma = 0: no bootstrapping)."""
-    alpha = params[PARAM_ALPHA]
+    alpha = params.alpha
     old = q[row, action]
     if math.isnan(old):
-        if int(params[PARAM_Q_FIRST]) == Q_FIRST_TAKE_REWARD:
+        if int(params.q_first) == Q_FIRST_TAKE_REWARD:
             q[row, action] = reward
         else:
             q[row, action] = alpha * reward
@@ -105,12 +101,12 @@ def update_q(q, row, action, reward, params, state):
         q[row, action] = (1.0 - alpha) * old + alpha * reward
     state[STATE_N_UPDATES] += 1.0
     state[STATE_LAST_REWARD] = reward
-    if int(params[PARAM_EPS_SCHEDULE]) == EPS_VDBE:
+    if int(params.eps_schedule) == EPS_VDBE:
         # VDBE (the reference simulator, HEADER.py updateRLparameters at b61e1d7): the state's
         # epsilon moves by 1/n_actions towards f = (1 - e)/(1 + e), e = exp(-|dQ| / sigma); an
         # empty entry counts as 0, as in the simulator's table of zeros
         before = 0.0 if math.isnan(old) else old
-        e = math.exp(-abs(q[row, action] - before) / params[PARAM_VDBE_SIGMA])
+        e = math.exp(-abs(q[row, action] - before) / params.vdbe_sigma)
         f = (1.0 - e) / (1.0 + e)
         delta = 1.0 / q.shape[1]
         k = STATE_VDBE_EPS + row

@@ -16,7 +16,6 @@ from .encounter import start_turn
 from .layout import (
     OBS_DT_S,
     OBS_ODO_THETA_RAD,
-    PARAM_WALK_TURN_RATE_HZ,
     STATE_TURN_TARGET_RAD,
 )
 
@@ -27,7 +26,7 @@ def walk_step(state, obs, params, u_decide, u_angle):
 
     The draws come in as scalars (RAND_DECIDE, RAND_ANGLE) to keep arrays off this hot call.
     """
-    rate = params[PARAM_WALK_TURN_RATE_HZ]
+    rate = params.walk_turn_rate_hz
     # Probability rate * dt per step: the Poisson 1 - exp(-rate dt) to first order (rate dt is
     # ~0.02 at the defaults), and no exp() in the hottest path of the simulator.
     if rate > 0.0 and u_decide < rate * obs[OBS_DT_S]:
