@@ -10,6 +10,7 @@ import time
 
 import numpy as np
 
+from kobot.controller.behaviours import algorithms as A
 from kobot.controller.behaviours import layout as L
 from kobot.controller.behaviours.dispatch import behaviour_step
 from kobot.controller.behaviours.params import BehaviourParams
@@ -59,7 +60,7 @@ def measure(n_steps=4096, compiled_reps=50, interpreted_reps=1, seed=0, repeats=
     obs, rand = bench_streams(seed, n_steps)
     engine = compile_njit(run_many, cache=False) if HAVE_NUMBA else None
     results = {}
-    for algo, name in enumerate(L.ALGO_NAMES):
+    for algo, name in enumerate(A.ALGO_NAMES):
         figures = []
         for run, reps in ((run_many, interpreted_reps), (engine, compiled_reps)):
             if run is None:

@@ -10,20 +10,50 @@ uncompiled.
 
 from __future__ import annotations
 
-try:  # numba is in the `sim` extra, not on a robot
-    from numba.extending import register_jitable as _register_jitable
+import importlib.util
 
-    HAVE_NUMBA = True
-except ImportError:  # pragma: no cover - exercised on a Pi install
-    _register_jitable = None
-    HAVE_NUMBA = False
+# numba is in the `sim` extra, not on a robot. It is imported only when something is compiled
+# (compile_njit): importing a behaviour module, e.g. for `kobot --help` or on the Pi, stays light.
+HAVE_NUMBA = importlib.util.find_spec("numba") is not None
+
+#: functions marked before numba was loaded, with their register_jitable options
+_PENDING: list = []
+_REGISTERED = False
+
+
+def _register(func, options):
+    from numba.extending import register_jitable
+
+    if options:
+        register_jitable(**options)(func)
+    else:
+        register_jitable(func)
+
+
+def _mark(func, options):
+    if not HAVE_NUMBA:
+        return func
+    if _REGISTERED:
+        _register(func, options)
+    else:
+        _PENDING.append((func, options))
+    return func
+
+
+def register_pending() -> None:
+    """Hand every function marked so far to numba (done by compile_njit before it compiles; a
+    function marked later is registered at once)."""
+    global _REGISTERED
+    if not HAVE_NUMBA:
+        return
+    _REGISTERED = True
+    while _PENDING:
+        _register(*_PENDING.pop(0))
 
 
 def jitable(func):
     """Mark ``func`` as callable from both interpreted Python and numba-compiled code."""
-    if _register_jitable is None:
-        return func
-    return _register_jitable(func)
+    return _mark(func, {})
 
 
 def hot_jitable(func):
@@ -35,9 +65,7 @@ def hot_jitable(func):
     numba's level makes compiling the simulator's loop slow, so keep this to leaves and
     near-leaves.
     """
-    if _register_jitable is None:
-        return func
-    return _register_jitable(inline="always")(func)
+    return _mark(func, {"inline": "always"})
 
 
 def compile_njit(func, **options):
@@ -49,5 +77,6 @@ def compile_njit(func, **options):
         )
     import numba
 
+    register_pending()
     options.setdefault("cache", True)
     return numba.njit(**options)(func)

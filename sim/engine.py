@@ -22,16 +22,12 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from kobot.controller.behaviours.algorithms import ALGO_NAMES, ALGO_SHARES
 from kobot.controller.behaviours.dispatch import algo_code, behaviour_step, uses_q_table
 from kobot.controller.behaviours.layout import (
-    ALGO_NAMES,
-    ALGO_SHARES,
     CMD_OMEGA_RAD_S,
-    CMD_PARTNER_ID,
-    CMD_SHARE,
     CMD_SIZE,
     CMD_V_M_S,
-    CMD_WAITING,
     N_RNB_SECTORS,
     OBS_BLOCKED,
     OBS_DT_S,
@@ -50,17 +46,14 @@ from kobot.controller.behaviours.layout import (
     OBS_T_S,
     OBS_WALL_HIT,
     RAND_PER_STEP,
-    SHARE_CUE_MAX_ALL,
-    SHARE_MEET_AVERAGE,
     STATE_LM_CHANGES,
     STATE_MODE,
     STATE_N_UPDATES,
 )
 from kobot.controller.behaviours.params import BehaviourParams
-from kobot.controller.behaviours.qtable import average_q, copy_q, merge_q, merge_q_empty_as_zero
-from kobot.controller.behaviours.srla import may_merge
+from kobot.controller.behaviours.srla import swarm_exchange
 from kobot.controller.behaviours.state import new_state
-from kobot.controller.jit import hot_jitable, jitable
+from kobot.controller.jit import hot_jitable
 from kobot.world import engine as W
 from kobot.world.config import WorldConfig
 
@@ -218,85 +211,6 @@ def fill_observation(obs, wt, st, i, t_s, dt_s):
     obs[OBS_WALL_HIT] = st[i, W.S_WALL_HIT]
 
 
-@jitable
-def share_q_tables(qt, ct):
-    """SRLA exchange in one trial: a robot that starts waiting with a partner who is waiting with
-    it merges tables with it (both ways, so both end with the entry-wise max). Returns the number
-    of exchanges."""
-    n = ct.shape[0]
-    exchanges = 0
-    for i in range(n):
-        if ct[i, CMD_SHARE] != 1.0:
-            continue  # the common case, answered before anything else is read
-        j = int(ct[i, CMD_PARTNER_ID])
-        if j < 0 or j >= n or j == i:
-            continue
-        if not may_merge(i, ct[i, CMD_SHARE] == 1.0, j, j, ct[j, CMD_WAITING] == 1.0,
-                         int(ct[j, CMD_PARTNER_ID])):
-            continue
-        if ct[j, CMD_SHARE] == 1.0 and j < i:
-            continue  # both started this step: the pair was handled at j
-        merge_q(qt[i], qt[j])
-        merge_q(qt[j], qt[i])
-        exchanges += 1
-    return exchanges
-
-
-@jitable
-def share_on_cue(qt, ct):
-    """SRLA exchange of the reference simulator at b61e1d7 (HEADER.py talk): every robot that is
-    on the cue this step (CMD_SHARE) takes the entry-wise max of all their tables, an empty
-    entry counting as 0. Returns the number of robots whose table was pooled with others'
-    (0 when fewer than two are on the cue)."""
-    n = ct.shape[0]
-    first = -1
-    members = 0
-    for i in range(n):
-        if ct[i, CMD_SHARE] != 1.0:
-            continue
-        members += 1
-        if first < 0:
-            first = i
-        else:
-            merge_q_empty_as_zero(qt[first], qt[i])
-    if members < 2:
-        return 0
-    for i in range(first + 1, n):
-        if ct[i, CMD_SHARE] == 1.0:
-            copy_q(qt[i], qt[first])
-    return members
-
-
-@jitable
-def share_at_meetings(qt, ct):
-    """SRLA exchange of the reference simulator's talk at 03d9b2e: every pair that met this step
-    averages its two tables (each pair once). Returns the number of pairs."""
-    n = ct.shape[0]
-    pairs = 0
-    for i in range(n):
-        if ct[i, CMD_SHARE] != 1.0:
-            continue
-        j = int(ct[i, CMD_PARTNER_ID])
-        if j < 0 or j >= n or j == i:
-            continue
-        if ct[j, CMD_SHARE] == 1.0 and int(ct[j, CMD_PARTNER_ID]) == i and j < i:
-            continue  # both reported the meeting: the pair was averaged at j
-        average_q(qt[i], qt[j])
-        pairs += 1
-    return pairs
-
-
-@jitable
-def share(bparams, qt, ct):
-    """The SRLA exchange of one trial and step under the profile's sharing rule."""
-    rule = int(bparams.sharing_rule)
-    if rule == SHARE_CUE_MAX_ALL:
-        return share_on_cue(qt, ct)
-    if rule == SHARE_MEET_AVERAGE:
-        return share_at_meetings(qt, ct)
-    return share_q_tables(qt, ct)
-
-
 def run_steps(algo, wparams, bparams, world, sense, obs, state, q, cmd, v_left, v_right,
               rand, noise, noise_per_step, first_step, dt_s, sample_slot, nas, merges, sent_back):
     """Advance every trial by rand.shape[0] steps. sense must hold the current readings on
@@ -331,7 +245,7 @@ def run_steps(algo, wparams, bparams, world, sense, obs, state, q, cmd, v_left, 
                 v_right[t, i] = vr
             sent_back[t] += W.step_trial(wparams, wt, v_left[t], v_right[t], dt_s, ntr, st)
             if ALGO_SHARES[algo]:
-                merges[t] += share(bparams, q[t], cmd[t])
+                merges[t] += swarm_exchange(bparams, q[t], cmd[t])
             if slot >= 0:
                 nas[t, slot] = W.nas_trial(wparams, wt)
 
@@ -607,7 +521,6 @@ __all__ = [
     "join_trials",
     "run_steps",
     "select_trials",
-    "share_q_tables",
     "simulate",
     "trial_generators",
     "warm_up",

@@ -15,6 +15,7 @@ import math
 import numpy as np
 import pytest
 
+from kobot.controller.behaviours import algorithms as A
 from kobot.controller.behaviours import layout as L
 from kobot.controller.behaviours.dispatch import behaviour_step
 from kobot.controller.behaviours.params import BehaviourParams
@@ -115,7 +116,7 @@ def compiled():
 
 
 @pytest.mark.parametrize("scenario", sorted(SCENARIOS))
-@pytest.mark.parametrize("algo", range(len(L.ALGO_NAMES)), ids=L.ALGO_NAMES)
+@pytest.mark.parametrize("algo", range(len(A.ALGO_NAMES)), ids=A.ALGO_NAMES)
 def test_interpreted_and_compiled_behaviours_decide_identically(compiled, algo, scenario):
     params, dt_s = SCENARIOS[scenario]
     events, rand = world_events(seed=100 * algo + len(scenario), n_steps=N_STEPS)
@@ -132,11 +133,11 @@ def test_interpreted_and_compiled_behaviours_decide_identically(compiled, algo, 
     visited = set(np.unique(m_py).astype(int))
     assert {L.MODE_WALK, L.MODE_WAIT, L.MODE_TURN} <= visited
     assert s_py[:, L.STATE_N_WAITS].sum() > 5
-    if algo != L.ALGO_BEECLUST:
+    if algo != A.ALGO_BEECLUST:
         assert L.MODE_GOTO in visited
-    if algo in (L.ALGO_RLA, L.ALGO_SRLA):
+    if algo in (A.ALGO_RLA, A.ALGO_SRLA):
         assert s_py[:, L.STATE_N_UPDATES].sum() > 10
         values = q_py[np.isfinite(q_py)]
         assert (values < 0).any() and (values > 0).any()  # hits and rewarded arrivals
-    if algo == L.ALGO_SRLA:
+    if algo == A.ALGO_SRLA:
         assert c_py[:, :, L.CMD_SHARE].sum() > 5

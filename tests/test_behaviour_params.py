@@ -45,7 +45,7 @@ def test_the_params_record_carries_every_field_by_name():
     assert r.eps_schedule == L.EPS_DECAY and r.eps0 == 0.8
     assert r.wait_formula == L.WAIT_FORMULA_QUADRATIC
     assert r.wait_const == 25000.0
-    assert r.n_actions == 6 == len(r.action_length_m) == len(r.action_angle_rad)
+    assert r.n_actions == 6
     assert r.action_length_m[5] == 1.4
     assert r.action_angle_rad[5] == pytest.approx(math.radians(144))
 

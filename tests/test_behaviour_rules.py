@@ -9,15 +9,15 @@ import pytest
 
 from kobot.controller.behaviours import layout as L
 from kobot.controller.behaviours.avoidance import obstacle_force
-from kobot.controller.behaviours.beeclust import beeclust_step
+from kobot.controller.behaviours.beeclust import step as beeclust_step
 from kobot.controller.behaviours.dispatch import algo_code, behaviour_step
 from kobot.controller.behaviours.encounter import wait_time_s
 from kobot.controller.behaviours.epsilon import epsilon_at
-from kobot.controller.behaviours.lba import lba_step
+from kobot.controller.behaviours.lba import step as lba_step
 from kobot.controller.behaviours.params import BehaviourParams
 from kobot.controller.behaviours.qtable import choose_action, merge_q
-from kobot.controller.behaviours.rla import rla_step
-from kobot.controller.behaviours.srla import srla_step
+from kobot.controller.behaviours.rla import step as rla_step
+from kobot.controller.behaviours.srla import step as srla_step
 from kobot.controller.behaviours.state import new_command, new_observation, new_state
 
 DT_S = 0.512

@@ -159,7 +159,6 @@ PY_FOLDERS = ORDER + ("top", "scripts")
 # An entry that is no longer an offender fails the test too, so the list cannot go stale.
 # ("file", path) or ("function", path, name)
 ALLOWED = {
-    ("file", "sim/engine.py"),                                  # simspeed
     ("function", "sim/engine.py", "simulate"),                  # simspeed
     ("function", "world/contacts.py", "solve_contacts"),        # simspeed
     ("file", "controller/robot.py"),                            # stackspeed

@@ -58,10 +58,11 @@ def test_every_behaviour_field_is_packed_at_its_own_slot():
 
 
 def test_the_record_has_a_field_per_slot_then_the_actions():
-    assert P.BehaviourRecord._fields == tuple(n.lower() for n in P.PARAM_SLOTS) + (
+    assert P.record_dtype().names == tuple(n.lower() for n in P.PARAM_SLOTS) + (
         "action_length_m", "action_angle_rad")
     r = BehaviourParams.for_robot().to_record()
     assert r.n_actions == 6 and r.action_length_m.dtype == np.float64
+    assert list(r.action_length_m[6:]) == [0.0] * (P.MAX_ACTIONS - 6)
 
 
 def test_choice_fields_pack_their_codes():
@@ -103,7 +104,7 @@ def test_step_functions_read_only_record_fields_that_exist():
         if path.name not in ("params.py", "param_options.py"):
             used |= set(re.findall(r"\bparams\.(?!py\b)([a-z][a-z0-9_]*)\b", path.read_text()))
     assert used, "the scan sees the step functions' reads"
-    missing = sorted(name for name in used if name not in P.BehaviourRecord._fields)
+    missing = sorted(name for name in used if name not in P.record_dtype().names)
     assert not missing
 
 
@@ -124,10 +125,9 @@ def test_world_fields_are_packed_at_their_slots():
 # ---------------------------------------------------------------------- the algorithm registry
 def test_layout_codes_are_the_registry_codes():
     for a in A.ALGORITHMS:
-        assert getattr(L, "ALGO_" + a.name.upper()) == a.code
-        assert L.ALGO_SHARES[a.code] == a.shares
-    assert L.ALGO_NAMES == A.ALGO_NAMES
-    assert A.algorithm("SRLA").shares and not A.algorithm("rla").shares
+        assert getattr(A, "ALGO_" + a.name.upper()) == a.code
+        assert A.ALGO_SHARES[a.code] == a.shares
+        assert A.algorithm("SRLA").shares and not A.algorithm("rla").shares
     assert A.thesis_order({"beeclust": 0, "srla": 0, "lba": 0}) == ["srla", "beeclust"]
     with pytest.raises(ValueError, match="choose one of beeclust, lba, rla, srla"):
         A.algorithm("pso")

@@ -13,8 +13,9 @@ from kobot.controller.behaviours import layout as L
 from kobot.controller.behaviours.dispatch import algo_code, behaviour_step
 from kobot.controller.behaviours.encounter import wait_time_s
 from kobot.controller.behaviours.qtable import average_q, update_q
+from kobot.controller.behaviours.srla import share_at_meetings, share_on_cue
 from kobot.controller.behaviours.state import new_command, new_observation, new_state
-from kobot.sim.engine import SimSetup, share_at_meetings, share_on_cue, simulate
+from kobot.sim.engine import SimSetup, simulate
 from kobot.sim.profiles import load_profile
 from kobot.world import engine as W
 from kobot.world.config import WorldConfig

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from kobot.controller.behaviours.layout import CMD_PARTNER_ID, CMD_SHARE, CMD_SIZE, CMD_WAITING
-from kobot.sim.engine import SimSetup, share_q_tables, simulate
+from kobot.controller.behaviours.srla import share_q_tables
+from kobot.sim.engine import SimSetup, simulate
 from kobot.world import engine as W
 
 SHORT = SimSetup.thesis("srla", 1.4, 2.8, 0.3, 6, duration_s=300.0)

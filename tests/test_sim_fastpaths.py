@@ -8,6 +8,7 @@ a run took the fast path.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -18,6 +19,7 @@ from kobot.controller.behaviours.avoidance import steer
 from kobot.controller.behaviours.geometry import wrap_angle_rad
 from kobot.controller.behaviours.params import BehaviourParams
 from kobot.controller.behaviours.state import new_observation
+from kobot.controller.jit import compile_njit
 from kobot.world.engine import wrap_angle
 
 PI = math.pi
@@ -55,9 +57,9 @@ def test_wrapping_an_angle_gives_the_general_formulas_bits_interpreted():
 
 
 def test_wrapping_an_angle_gives_the_general_formulas_bits_compiled():
-    numba = pytest.importorskip("numba")
+    pytest.importorskip("numba")
 
-    @numba.njit(cache=False)
+    @functools.partial(compile_njit, cache=False)
     def wrap_all(angles, out_world, out_behaviour):
         for k in range(angles.shape[0]):
             out_world[k] = wrap_angle(angles[k])
@@ -95,7 +97,7 @@ def _steer_general(goal_x, goal_y, goal_dist_m, px, py, params, dt_s):
                                   (3.0, 0.0, 3.0), (1.0, 1e-3, 1.0), (-1.0, 0.0, 1.0)])
 def test_a_robot_on_a_clear_path_steers_exactly_as_the_general_formula_says(goal, gamma):
     params = BehaviourParams.for_simulation(5.0, 10.0).to_record()
-    params = params._replace(avoid_gamma=gamma)
+    params.avoid_gamma = gamma
     obs = new_observation()
     obs[L.OBS_DT_S] = 0.512
     goal_x, goal_y, dist = goal

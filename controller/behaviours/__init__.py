@@ -1,6 +1,7 @@
 """Swarm behaviours (BEECLUST, LBA, RLA, SRLA), written once and run everywhere.
 
-Each behaviour is a step function over flat float64 arrays (see :mod:`.layout`) in the subset of
+Each behaviour is one module (beeclust, lba, rla, srla) whose step works on flat float64 arrays
+(see :mod:`.layout`) and a typed parameter record (:mod:`.params`) in the subset of
 Python numba compiles. The Pi calls them interpreted; the batch simulator compiles them inline
 through :func:`kobot.controller.jit.jitable`. See README.md in this folder for every choice made
 where the source is ambiguous. The algorithms are listed once in :mod:`.algorithms`.
@@ -12,11 +13,11 @@ The names below are loaded on first use (PEP 562), so that importing a light sub
 import importlib
 
 _EXPORTS = {
-    "ALGO_BEECLUST": "layout",
-    "ALGO_LBA": "layout",
-    "ALGO_NAMES": "layout",
-    "ALGO_RLA": "layout",
-    "ALGO_SRLA": "layout",
+    "ALGO_BEECLUST": "algorithms",
+    "ALGO_LBA": "algorithms",
+    "ALGO_NAMES": "algorithms",
+    "ALGO_RLA": "algorithms",
+    "ALGO_SRLA": "algorithms",
     "BehaviourParams": "params",
     "algo_code": "dispatch",
     "behaviour_step": "dispatch",

@@ -1,75 +1,39 @@
-"""The swarm algorithms, declared once.
+"""The swarm algorithms: the registry, collected from the one module of each algorithm.
 
 Every list of algorithms in the project is read from :data:`ALGORITHMS`: the choices of
 `kobot run`, `kobot sim`, `kobot bench` and experiment files, the robot loop (what it loads,
 saves and shares), the simulator's engine, the plots' line styles and colours, and the codes
-``ALGO_<NAME>`` the compiled step reads (layout.py derives them from here). Adding an algorithm
-is an entry here plus its branch in :func:`kobot.controller.behaviours.dispatch.behaviour_step`.
+``ALGO_<NAME>`` the compiled step switches on. An algorithm is one module (beeclust.py, lba.py,
+rla.py, srla.py): its registry entry ``ALGORITHM``, its rules and its ``step``. Adding one is a
+module, its name in :data:`MODULES` and its branch in
+:func:`kobot.controller.behaviours.dispatch.behaviour_step` (docs/design/recipes.md).
 
-Pure Python (no numpy), so command-line help can list the algorithms without loading numpy.
+Importing the modules loads neither numpy nor numba (kobot.controller.jit registers with numba
+only when something is compiled), so command-line help can list the algorithms cheaply.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from . import beeclust, lba, rla, srla
+from .algorithm_entry import Algorithm
 
-
-@dataclass(frozen=True)
-class Algorithm:
-    #: the name on command lines and in config / experiment files
-    name: str
-    #: the ALGO_* code behaviour_step() dispatches on
-    code: int
-    #: how reports and plots write it
-    label: str
-    #: one line for --help
-    summary: str
-    #: learns a Q-table (n_states x n_actions) that is saved between runs
-    uses_q_table: bool
-    #: learns something (a Q-table, LBA's cue memory) that files.state keeps between runs
-    keeps_state: bool
-    #: needs the camera and the ArUco landmarks on a robot
-    needs_landmarks: bool
-    #: exchanges its Q-table with the robot it waits with (needs the inter-robot link)
-    shares: bool
-    #: matplotlib line style of its curves
-    line_style: str
-    #: matplotlib colour of its curves where one colour per algorithm is drawn
-    colour: str
-    #: the thesis' expected order of final NAS (0 best; None: not ranked in the thesis)
-    thesis_rank: int | None
-    #: what it learns besides a Q-table, kept in its state file: (counter key in the state file,
-    #: the STATE_* field of the behaviour state holding it, int or float). The robot loop saves,
-    #: restores and counts changes of these with no per-algorithm code.
-    memory: tuple[tuple[str, str, type], ...] = ()
-    #: the layout string of a saved state without a Q-table (a table learnt otherwise is refused)
-    memory_layout: str = ""
-
-
-ALGORITHMS: tuple[Algorithm, ...] = (
-    Algorithm("beeclust", 0, "BEECLUST", "random walk; wait on the cue when meeting a robot",
-              uses_q_table=False, keeps_state=False, needs_landmarks=False, shares=False,
-              line_style=":", colour="tab:green", thesis_rank=2),
-    Algorithm("lba", 1, "LBA", "BEECLUST plus a memory of where the cue was, relative to a landmark",
-              uses_q_table=False, keeps_state=True, needs_landmarks=True, shares=False,
-              line_style="-.", colour="tab:purple", thesis_rank=None,
-              memory=(("lba_landmark", "STATE_LBA_LM", int),
-                      ("lba_along_m", "STATE_LBA_ALONG_M", float),
-                      ("lba_across_m", "STATE_LBA_ACROSS_M", float)),
-              memory_layout="lba landmark memory"),
-    Algorithm("rla", 2, "RLA", "BEECLUST plus Q-learning of where to go from each landmark",
-              uses_q_table=True, keeps_state=True, needs_landmarks=True, shares=False,
-              line_style="--", colour="tab:orange", thesis_rank=1),
-    Algorithm("srla", 3, "SRLA", "RLA whose robots merge Q-tables when they wait together",
-              uses_q_table=True, keeps_state=True, needs_landmarks=True, shares=True,
-              line_style="-", colour="tab:blue", thesis_rank=0),
-)
+#: one module per algorithm, each with its entry (ALGORITHM), its rules and its step
+MODULES = (beeclust, lba, rla, srla)
+ALGORITHMS: tuple[Algorithm, ...] = tuple(m.ALGORITHM for m in MODULES)
 
 ALGO_NAMES: tuple[str, ...] = tuple(a.name for a in ALGORITHMS)
 _BY_NAME = {a.name: a for a in ALGORITHMS}
 _BY_CODE = {a.code: a for a in ALGORITHMS}
 assert len(_BY_NAME) == len(_BY_CODE) == len(ALGORITHMS), "algorithm names and codes must be unique"
 assert sorted(_BY_CODE) == list(range(len(ALGORITHMS))), "codes are 0..n-1 (they index arrays)"
+
+# The codes dispatch.behaviour_step switches on: ALGO_<NAME> = its code.
+ALGO_BEECLUST = beeclust.ALGORITHM.code
+ALGO_LBA = lba.ALGORITHM.code
+ALGO_RLA = rla.ALGORITHM.code
+ALGO_SRLA = srla.ALGORITHM.code
+#: ALGO_SHARES[code]: the algorithm exchanges Q-tables with the robot it waits with (SRLA)
+ALGO_SHARES = tuple(a.shares for a in ALGORITHMS)
 
 
 def algorithm(name_or_code) -> Algorithm:

@@ -8,7 +8,6 @@ int so numba folds it into a constant. The table is pinned by docs/design/contra
 
 from __future__ import annotations
 
-from . import algorithms as _algorithms
 from .params import (  # noqa: F401  (re-exported: the step functions read them from here)
     EPS_CONSTANT,
     EPS_COUNT_UPDATES,
@@ -74,13 +73,6 @@ RAND_ANGLE = 2  # turn angle after an encounter, or of a spontaneous random-walk
 RAND_PER_STEP = 3
 
 # ---------------------------------------------------------------------------------------------
-# Algorithm codes for behaviour_step(): ALGO_<NAME> = its code in the registry (algorithms.py).
-globals().update({"ALGO_" + a.name.upper(): a.code for a in _algorithms.ALGORITHMS})
-ALGO_NAMES = _algorithms.ALGO_NAMES
-#: ALGO_SHARES[code]: the algorithm exchanges Q-tables with the robot it waits with (SRLA)
-ALGO_SHARES = tuple(a.shares for a in _algorithms.ALGORITHMS)
-
-# ---------------------------------------------------------------------------------------------
 # Per-robot behaviour state.
 MODE_WALK = 0  # forward at u_max with obstacle avoidance (random walk)
 MODE_WAIT = 1  # stopped on the cue after meeting a robot
@@ -117,7 +109,7 @@ STATE_VDBE_EPS = 26  # + row, row < VDBE_MAX_STATES: VDBE's epsilon of each stat
 STATE_SIZE = STATE_VDBE_EPS + VDBE_MAX_STATES
 
 # ---------------------------------------------------------------------------------------------
-# Parameters: a typed record, kobot.controller.behaviours.params.BehaviourRecord, built by
+# Parameters: a typed record (a numpy record, its dtype record_dtype() in params.py), built by
 # BehaviourParams.to_record(); a step reads ``params.w_max_s``. A new number field `foo_s` of
 # BehaviourParams is the record's field ``foo_s`` with no edit here. The choice codes
 # (WAIT_FORMULA_*, EPS_*, Q_FIRST_*, SHARE_*) are defined in params.py and re-exported above.

@@ -12,7 +12,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
-from collections import namedtuple
 from dataclasses import dataclass, fields
 
 from kobot.controller.packing import pack_fields, packed, slot_layout, unpacked
@@ -411,6 +410,9 @@ class BehaviourParams:
              f"action_lengths_m must be positive, got {self.action_lengths_m}")
         need(all(math.isfinite(v) for v in self.action_angles_rad),
              f"action_angles_rad must be finite, got {self.action_angles_rad}")
+        need(self.n_actions <= MAX_ACTIONS,
+             f"action_lengths_m x action_angles_rad must make at most {MAX_ACTIONS} actions, "
+             f"got {len(self.action_lengths_m)} x {len(self.action_angles_rad)}")
         need(int(self.n_landmarks) == self.n_landmarks and self.n_landmarks >= 1,
              f"n_landmarks must be a positive integer, got {self.n_landmarks}")
         _check_bounds(self, BOUNDS)   # and every number within its physical bounds
@@ -450,29 +452,46 @@ class BehaviourParams:
         return np.full((self.n_states, self.n_actions), np.nan)
 
     def to_record(self):
-        """The typed record the step functions read (``params.w_max_s``): one float per packed
-        field (choices as their codes), then the action set as two arrays. A namedtuple, so the
-        Pi reads it interpreted and numba compiles its fields to constants-in-registers."""
+        """The typed record the step functions read (``params.w_max_s``): a numpy record of
+        dtype :func:`record_dtype`, one float per packed field (choices as their codes), then
+        the action set (the first ``n_actions`` entries of two arrays). Numba passes a record
+        by reference and compiles each field to a load at a fixed offset, as fast as the flat
+        array it replaces; the Pi reads the same record interpreted."""
         import numpy as np
 
+        record = np.zeros(1, dtype=record_dtype()).view(np.recarray)[0]
         values = [0.0] * len(PARAM_SLOTS)
         pack_fields(self, values, PARAM_SLOTS)
         values[PARAM_SLOTS["N_ACTIONS"]] = float(self.n_actions)
-        actions = [self.action(i) for i in range(self.n_actions)]
-        return BehaviourRecord(*values,
-                               np.array([a[0] for a in actions], dtype=np.float64),
-                               np.array([a[1] for a in actions], dtype=np.float64))
+        for name, value in zip(RECORD_FIELDS, values):
+            setattr(record, name, value)
+        for i in range(self.n_actions):
+            record.action_length_m[i], record.action_angle_rad[i] = self.action(i)
+        return record
 
 
 # --- the record, derived from the fields above -----------------------------------------------------
 #: {slot name: position}: every packed field in declaration order, then the number of actions.
 PARAM_SLOTS = slot_layout(BehaviourParams, extra=("N_ACTIONS",))
-#: What a behaviour step gets as ``params``: a field per slot (its name in lower case, e.g.
-#: ``w_max_s``, ``eps_schedule``), then action i's length (m) and angle (rad, from the wall
-#: direction: pi/2 is straight along the marker's normal, into the arena).
-BehaviourRecord = namedtuple(
-    "BehaviourRecord", [name.lower() for name in PARAM_SLOTS] + ["action_length_m", "action_angle_rad"],
-    module=__name__)
+#: the record's number fields: each slot's name in lower case (``w_max_s``, ``eps_schedule``)
+RECORD_FIELDS = tuple(name.lower() for name in PARAM_SLOTS)
+#: room for the action set in the record (a fixed size, so one compiled simulator serves all)
+MAX_ACTIONS = 256
+_RECORD_DTYPE = None
+
+
+def record_dtype():
+    """The numpy dtype of the record: RECORD_FIELDS as float64, then ``action_length_m`` (m)
+    and ``action_angle_rad`` (rad, from the wall direction: pi/2 is straight along the
+    marker's normal, into the arena), MAX_ACTIONS each."""
+    global _RECORD_DTYPE
+    if _RECORD_DTYPE is None:
+        import numpy as np
+
+        _RECORD_DTYPE = np.dtype([(name, np.float64) for name in RECORD_FIELDS]
+                                 + [("action_length_m", np.float64, (MAX_ACTIONS,)),
+                                    ("action_angle_rad", np.float64, (MAX_ACTIONS,))])
+    return _RECORD_DTYPE
 
 
 # --- command line --------------------------------------------------------------------------------

@@ -8,8 +8,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from kobot.controller.jit import jitable
 
 from .layout import (
@@ -19,12 +17,6 @@ from .layout import (
     STATE_N_UPDATES,
     STATE_VDBE_EPS,
 )
-
-
-@jitable
-def new_q_table(n_states, n_actions):
-    """A table with every entry unvisited."""
-    return np.full((n_states, n_actions), np.nan)
 
 
 @jitable
