@@ -21,6 +21,8 @@ from .layout import (
     STATE_IGNORE_ROBOTS_UNTIL_S,
     STATE_MODE,
     STATE_ON_CUE_PREV,
+    STATE_PAIR_ID,
+    STATE_PAIR_UNTIL_S,
     STATE_PARTNER_ID,
 )
 
@@ -41,7 +43,8 @@ def social_situation(state, params, obs):
         wait_blocked(state, obs, params)  # the move was not made: a forced wait
         mode = MODE_WAIT
     sector = robot_to_meet(obs, mode, obs[OBS_T_S], state[STATE_IGNORE_ROBOTS_UNTIL_S],
-                           params.encounter_range_m, state[STATE_PARTNER_ID])
+                           params.encounter_range_m, state[STATE_PARTNER_ID],
+                           state[STATE_PAIR_ID], state[STATE_PAIR_UNTIL_S])
     return mode, sector
 
 

@@ -15,6 +15,7 @@ from kobot.controller.jit import hot_jitable, jitable
 
 from .algorithm_entry import Algorithm
 from .encounter import SOCIAL_WAIT_STARTED, social_active
+from .epsilon import keep_smaller_epsilon
 from .layout import (
     CMD_PARTNER_ID,
     CMD_SHARE,
@@ -124,9 +125,10 @@ def share_on_cue(qt, ct):
 
 
 @jitable
-def share_at_meetings(qt, ct):
+def share_at_meetings(params, qt, ct, st):
     """SRLA exchange of the reference simulator's talk at 03d9b2e: every pair that met this step
-    averages its two tables (each pair once). Returns the number of pairs."""
+    averages its two tables (each pair once) and both keep the smaller epsilon (st: the trial's
+    behaviour states). Returns the number of pairs."""
     n = ct.shape[0]
     pairs = 0
     for i in range(n):
@@ -138,17 +140,18 @@ def share_at_meetings(qt, ct):
         if ct[j, CMD_SHARE] == 1.0 and int(ct[j, CMD_PARTNER_ID]) == i and j < i:
             continue  # both reported the meeting: the pair was averaged at j
         average_q(qt[i], qt[j])
+        keep_smaller_epsilon(params, st[i], st[j])
         pairs += 1
     return pairs
 
 
 @jitable
-def swarm_exchange(params, qt, ct):
+def swarm_exchange(params, qt, ct, st):
     """The SRLA exchange of one trial and step under the sharing rule (the simulator carries
     tables in-process; on robots controller/comms.py carries them); the number of exchanges."""
     rule = int(params.sharing_rule)
     if rule == SHARE_CUE_MAX_ALL:
         return share_on_cue(qt, ct)
     if rule == SHARE_MEET_AVERAGE:
-        return share_at_meetings(qt, ct)
+        return share_at_meetings(params, qt, ct, st)
     return share_q_tables(qt, ct)

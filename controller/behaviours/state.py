@@ -22,11 +22,14 @@ from .layout import (
     OBS_SIZE,
     STATE_ACTION,
     STATE_ACTION_ROW,
+    STATE_EPS_SHARED,
     STATE_IGNORE_ROBOTS_UNTIL_S,
     STATE_LAST_LM,
     STATE_LAST_REWARD,
     STATE_LBA_LM,
     STATE_MODE,
+    STATE_PAIR_ID,
+    STATE_PAIR_UNTIL_S,
     STATE_PARTNER_ID,
     STATE_SEEN_LM,
     STATE_SIZE,
@@ -42,12 +45,15 @@ def new_state():
     state[STATE_MODE] = MODE_WALK
     state[STATE_PARTNER_ID] = NO_ROBOT
     state[STATE_IGNORE_ROBOTS_UNTIL_S] = -math.inf
+    state[STATE_PAIR_ID] = NO_ROBOT
+    state[STATE_PAIR_UNTIL_S] = -math.inf
     state[STATE_LAST_LM] = NO_LANDMARK
     state[STATE_ACTION] = -1.0
     state[STATE_ACTION_ROW] = -1.0
     state[STATE_LAST_REWARD] = math.nan
     state[STATE_SEEN_LM] = NO_LANDMARK
     state[STATE_LBA_LM] = NO_LANDMARK
+    state[STATE_EPS_SHARED] = math.nan  # no smaller epsilon taken at a meeting (meet-average)
     for k in range(VDBE_MAX_STATES):
         state[STATE_VDBE_EPS + k] = 1.0  # VDBE starts exploring everywhere (the simulator's epsilon 1)
     return state
