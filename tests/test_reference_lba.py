@@ -19,8 +19,9 @@ from kobot.controller.behaviours import layout as L
 from kobot.controller.behaviours.dispatch import algo_code, behaviour_step
 from kobot.controller.behaviours.epsilon import epsilon_for, keep_smaller_epsilon
 from kobot.controller.behaviours.params import BehaviourParams
+from kobot.controller.behaviours.srla import share_at_meetings
 from kobot.controller.behaviours.state import new_command, new_observation, new_state
-from kobot.sim.engine import SimSetup, share_at_meetings, simulate
+from kobot.sim.engine import SimSetup, simulate
 from kobot.sim.profiles import load_profile
 from kobot.world import engine as W
 
@@ -83,7 +84,7 @@ def learnt(params):
 
 
 def test_a_robot_that_saw_a_marker_without_a_vector_learns_one_where_it_meets_a_robot_on_the_cue():
-    params = reference().to_array()
+    params = reference().to_record()
     state = new_state()
     run(state, params, observe(10.0, x=0.2, y=1.1, landmark=MARKER))
     assert state[L.STATE_LBA_WANTS_VECTOR] == 1.0 and state[L.STATE_LBA_KNOWN + 1] == 0.0
@@ -96,7 +97,7 @@ def test_a_robot_that_saw_a_marker_without_a_vector_learns_one_where_it_meets_a_
 
 def test_seeing_the_marker_again_sends_the_robot_straight_through_the_spot_and_the_cue():
     p = reference()
-    params = p.to_array()
+    params = p.to_record()
     state = learnt(params)
     free(state)
     cmd = run(state, params, observe(300.0, x=0.3, y=0.8, theta=0.0, landmark=MARKER))
@@ -114,7 +115,7 @@ def test_seeing_the_marker_again_sends_the_robot_straight_through_the_spot_and_t
 
 
 def test_four_wall_hits_on_returns_forget_the_vector_and_the_count_is_never_reset():
-    params = reference().to_array()
+    params = reference().to_record()
     state = learnt(params)
     t = 300.0
     for hit in range(1, 5):
@@ -138,7 +139,7 @@ def test_four_wall_hits_on_returns_forget_the_vector_and_the_count_is_never_rese
 
 
 def test_a_wall_hit_while_walking_counts_nothing():
-    params = reference().to_array()
+    params = reference().to_record()
     state = learnt(params)
     free(state)
     run(state, params, observe(300.0, x=2.7, y=5.0, wall_hit=True))
@@ -194,7 +195,7 @@ def _two(params, n_a, n_b):
 
 def test_two_robots_that_average_their_tables_keep_the_smaller_epsilon_until_their_next_update():
     p = BehaviourParams(epsilon_schedule="cyclic", epsilon_period=100.0, epsilon_counts="updates")
-    params = p.to_array()
+    params = p.to_record()
     a, b = _two(params, 10, 40)  # eps 0.905 and 0.095
     eps_b = epsilon_for(params, b, 0)
     q = np.zeros((2, 1, 1))
@@ -212,7 +213,7 @@ def test_two_robots_that_average_their_tables_keep_the_smaller_epsilon_until_the
 
 def test_with_a_decaying_epsilon_the_smaller_one_decays_on():
     p = BehaviourParams(epsilon_schedule="decay", epsilon_decay=0.9, epsilon_counts="updates")
-    params = p.to_array()
+    params = p.to_record()
     a, b = _two(params, 2, 5)
     keep_smaller_epsilon(params, a, b)
     assert epsilon_for(params, a, 0) == pytest.approx(0.9 ** 5)
@@ -221,7 +222,7 @@ def test_with_a_decaying_epsilon_the_smaller_one_decays_on():
 
 
 def test_vdbe_epsilons_are_not_shared():
-    params = BehaviourParams(epsilon_schedule="vdbe").to_array()
+    params = BehaviourParams(epsilon_schedule="vdbe").to_record()
     a, b = _two(params, 0, 0)
     a[L.STATE_VDBE_EPS + 1] = 0.2
     keep_smaller_epsilon(params, a, b)

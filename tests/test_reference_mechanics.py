@@ -269,7 +269,7 @@ def test_a_pair_that_meets_averages_its_tables_to_three_decimals():
     cmd = np.zeros((2, L.CMD_SIZE))
     cmd[:, L.CMD_SHARE] = 1.0
     cmd[0, L.CMD_PARTNER_ID], cmd[1, L.CMD_PARTNER_ID] = 1, 0
-    params = BehaviourParams().to_array()
+    params = BehaviourParams().to_record()
     st = np.stack([new_state(), new_state()])
     assert share_at_meetings(params, q, cmd, st) == 1
     assert list(q[0, 0]) == list(q[1, 0]) == [1.5, 0.25]
@@ -326,8 +326,8 @@ def _meet_off_cue(params, partner_id=2):
 
 
 def test_with_pair_flags_a_robot_that_just_turned_from_one_robot_meets_a_third_on_the_next_step():
-    params = reference_params().to_array()
-    assert params[L.PARAM_ENCOUNTER_PAIR_FLAGS] == 1.0  # on in thesis-code
+    params = reference_params().to_record()
+    assert params.encounter_pair_flags == 1.0  # on in thesis-code
     state, q = _meet_off_cue(params)
     cmd = new_command()
     # next step: the robot it met (2) is still ahead, a third one (5) to its left
@@ -349,7 +349,7 @@ def test_with_pair_flags_a_robot_that_just_turned_from_one_robot_meets_a_third_o
 
 
 def test_without_pair_flags_a_robot_meets_nobody_on_the_step_after_a_meeting():
-    params = reference_params(encounter_pair_flags=0.0).to_array()
+    params = reference_params(encounter_pair_flags=0.0).to_record()
     state, q = _meet_off_cue(params)
     cmd = new_command()
     behaviour_step(algo_code("beeclust"), state, q, params,
@@ -362,7 +362,7 @@ def test_a_pair_that_waited_together_meets_again_after_the_wait_when_it_ended_an
         wait_steps, partner_met_next):
     """In the simulator a pair waiting together re-meets every second step, so whether its flag is
     set when the wait ends (and the partner is not met on the next step) is the wait's parity."""
-    params = reference_params().to_array()
+    params = reference_params().to_record()
     state, cmd, q = new_state(), new_command(), np.zeros((1, 1))
     t0 = 10.0
     behaviour_step(algo_code("beeclust"), state, q, params,
