@@ -147,12 +147,13 @@ def _fail(message: str) -> int:
     return EXIT_USAGE
 
 
-def run(args) -> int:
-    from kobot.sim import tracking
-    from kobot.sim.metrics import STEADY_SAMPLES
+class _Refused(Exception):
+    """A bad input, said in one line by run() (exit 2)."""
 
-    if not args.label.replace("_", "").replace("-", "").isalnum():
-        return _fail(f"--label must be letters, digits, '-' or '_' (got {args.label!r})")
+
+def _read_tracks(args, tracking):
+    """(capture, frame, tracks, found, window, logs) from --tracking-file (and --robot-logs:
+    the window the capture and the logs share); _Refused naming what is wrong."""
     try:
         capture = tracking.read_capture(args.tracking_file, args.layout)
         frame = tracking.arena_frame(capture, args.up, args.origin)
@@ -165,33 +166,37 @@ def run(args) -> int:
         window = logs = None
         if args.robot_logs is not None:
             if start_utc is None:
-                return _fail(f"{args.tracking_file}: the export does not say when it started "
-                             "(Vicon and plain exports never do): give --capture-start, the UTC "
-                             "time of its time 0, to line it up with --robot-logs")
+                raise _Refused(f"{args.tracking_file}: the export does not say when it started "
+                               "(Vicon and plain exports never do): give --capture-start, the "
+                               "UTC time of its time 0, to line it up with --robot-logs")
             logs = tracking.read_robot_logs(args.robot_logs)
             span = (min(float(t.time_s[0]) for t in tracks),
                     max(float(t.time_s[-1]) for t in tracks))
             window = tracking.shared_window(start_utc, span, logs)
     except tracking.TrackingFormatError as exc:
-        return _fail(str(exc))
+        raise _Refused(str(exc)) from None
     except OSError as exc:
-        return _fail(f"{args.tracking_file}: cannot read it ({exc.strerror or exc}); pass a CSV "
-                     "export")
+        raise _Refused(f"{args.tracking_file}: cannot read it ({exc.strerror or exc}); pass a "
+                       "CSV export") from None
     if args.arena is not None:
         outside = tracking.positions_outside(tracks, args.arena)
         if outside:
-            return _fail(f"{', '.join(outside[:5])} leave the {args.arena[0]:g} x "
-                         f"{args.arena[1]:g} m arena: check --arena, --up and --origin (where "
-                         "the arena's corner is in the capture's frame)")
-        cx, cy, r = args.cue
+            raise _Refused(f"{', '.join(outside[:5])} leave the {args.arena[0]:g} x "
+                           f"{args.arena[1]:g} m arena: check --arena, --up and --origin (where "
+                           "the arena's corner is in the capture's frame)")
+        cx, cy, _ = args.cue
         if not (0 <= cx <= args.arena[0] and 0 <= cy <= args.arena[1]):
-            return _fail(f"--cue centre ({cx:g}, {cy:g}) is outside the arena")
+            raise _Refused(f"--cue centre ({cx:g}, {cy:g}) is outside the arena")
+    return capture, frame, tracks, found, window, logs
+
+
+def _figures(args, tracking, result, capture, frame, found, window, logs) -> dict:
+    """What `kobot nas` reports: the summary of the NAS curve, the cue, the capture's frame and
+    the window shared with the robots' logs."""
+    from kobot.sim.metrics import STEADY_SAMPLES
+
     x, y, r = args.cue
-    try:
-        result = tracking.score(tracks, (x, y), r, period_s=args.period, max_gap_s=args.max_gap,
-                                window_s=window)
-    except ValueError as exc:
-        return _fail(f"{args.tracking_file}: {exc}")
+    start_utc = capture.start_utc
     steady = args.steady or min(STEADY_SAMPLES, result.nas.size)
     figures = tracking.summary(result, args.smooth, steady)
     figures.update({"cue": {"x_m": x, "y_m": y, "radius_m": r}, "period_s": args.period,
@@ -209,6 +214,12 @@ def run(args) -> int:
                              "capture_t0_s": round(t0, 6), "capture_t1_s": round(t1, 6),
                              "duration_s": round(t1 - t0, 6),
                              "robot_logs": [lg.as_dict() for lg in logs]}
+    return figures
+
+
+def _warn(args, found, tracks, logs, figures) -> None:
+    """Warnings on stderr: markers that are not whole robots, strays, robot clocks that
+    stepped, untracked samples."""
     if found.get("rule") == "nearest-track":
         n, uneven = found.get("markers_per_robot"), found.get("seed_groups_not_whole_robots", 0)
         if n and uneven:
@@ -229,27 +240,55 @@ def run(args) -> int:
         print(f"kobot nas: warning: {100 * figures['untracked_fraction']:.1f} % of robot-samples "
               f"are untracked (gaps over {args.max_gap:g} s); they count as off the cue",
               file=sys.stderr)
-    if args.out is not None:
+
+
+def _write_out(args, tracking, result, figures) -> None:
+    """--out: the NAS curve as CSV and PNG, the figures as JSON; _Refused when it cannot."""
+    try:
+        args.out.mkdir(parents=True, exist_ok=True)
+        name = args.tracking_file.stem
+        tracking.write_csv(args.out / f"nas_{name}.csv", result, args.label, args.smooth)
+        tracking.plot(args.out / f"nas_{name}.png", result, args.label, args.smooth,
+                      f"{name}: NAS of {len(result.robots)} tracked robots")
+        (args.out / f"nas_{name}.json").write_text(json.dumps(figures, indent=2) + "\n")
+    except OSError as exc:
+        raise _Refused(f"--out {args.out}: cannot write there ({exc.strerror or exc})") from None
+
+
+def _print_summary(args, capture, found, window, logs, figures) -> None:
+    print(f"{capture.description}: {figures['robots']} robots ({found['rule']})")
+    if window is not None:
+        w = figures["window"]
+        print(f"capture and {len(logs)} robot logs share {w['start_utc']} .. {w['end_utc']}"
+              f" ({w['duration_s']:g} s); only that window is scored")
+    ss = figures["steady_state_s"]
+    print(f"{figures['robots']} robots, {figures['samples']} samples every {args.period:g} s "
+          f"over {figures['duration_s']:g} s")
+    print(f"NAS mean {figures['nas_mean']:.3f}, last 10 % {figures['nas_final']:.3f}, "
+          + ("steady from " + f"{ss:g} s" if ss is not None else "not settled"))
+
+
+def run(args) -> int:
+    from kobot.sim import tracking
+
+    if not args.label.replace("_", "").replace("-", "").isalnum():
+        return _fail(f"--label must be letters, digits, '-' or '_' (got {args.label!r})")
+    try:
+        capture, frame, tracks, found, window, logs = _read_tracks(args, tracking)
+        x, y, r = args.cue
         try:
-            args.out.mkdir(parents=True, exist_ok=True)
-            name = args.tracking_file.stem
-            tracking.write_csv(args.out / f"nas_{name}.csv", result, args.label, args.smooth)
-            tracking.plot(args.out / f"nas_{name}.png", result, args.label, args.smooth,
-                          f"{name}: NAS of {len(result.robots)} tracked robots")
-            (args.out / f"nas_{name}.json").write_text(json.dumps(figures, indent=2) + "\n")
-        except OSError as exc:
-            return _fail(f"--out {args.out}: cannot write there ({exc.strerror or exc})")
+            result = tracking.score(tracks, (x, y), r, period_s=args.period,
+                                    max_gap_s=args.max_gap, window_s=window)
+        except ValueError as exc:
+            raise _Refused(f"{args.tracking_file}: {exc}") from None
+        figures = _figures(args, tracking, result, capture, frame, found, window, logs)
+        _warn(args, found, tracks, logs, figures)
+        if args.out is not None:
+            _write_out(args, tracking, result, figures)
+    except _Refused as exc:
+        return _fail(str(exc))
     if args.json:
         print(json.dumps({**figures, "version": kobot_version()}))
     else:
-        print(f"{capture.description}: {figures['robots']} robots ({found['rule']})")
-        if window is not None:
-            w = figures["window"]
-            print(f"capture and {len(logs)} robot logs share {w['start_utc']} .. {w['end_utc']}"
-                  f" ({w['duration_s']:g} s); only that window is scored")
-        ss = figures["steady_state_s"]
-        print(f"{figures['robots']} robots, {figures['samples']} samples every {args.period:g} s "
-              f"over {figures['duration_s']:g} s")
-        print(f"NAS mean {figures['nas_mean']:.3f}, last 10 % {figures['nas_final']:.3f}, "
-              + ("steady from " + f"{ss:g} s" if ss is not None else "not settled"))
+        _print_summary(args, capture, found, window, logs, figures)
     return 0

@@ -48,7 +48,8 @@ def _world_option(text: str) -> tuple[str, float]:
 def add_scenario_arguments(p: argparse.ArgumentParser, *, default_robots: int = 5,
                            default_duration: float = 500_000.0) -> None:
     """Arena, cue, swarm and behaviour options shared by `kobot sim` and `kobot run --emulate`."""
-    from kobot.controller.behaviours.params import BehaviourParams, add_arguments
+    from kobot.controller.behaviours.param_options import add_arguments
+    from kobot.controller.behaviours.params import BehaviourParams
 
     p.add_argument("--algo", action="append", choices=ALGOS, help="algorithm (repeat to compare)")
     p.add_argument("--arena", type=parse_arena, default=None, metavar="WxH",
@@ -280,20 +281,8 @@ def _jsonable(obj):
 
 
 # ---------------------------------------------------------------------------- kobot sim
-def run_sim(args) -> int:
-    import numpy as np
-
-    from kobot.sim.metrics import nas_final, summarise
-    from kobot.sim.runner import run_settings
-
-    file_cfg = load_toml(args.config) if args.config else None
-    scenario = build_scenario(args, file_cfg)
-    if scenario["trials"] < 1 or scenario["robots"] < 1:
-        raise UsageError("--trials and --robots must be at least 1")
-    try:
-        setups, world, bp = make_setups(scenario, args)
-    except ScenarioError as exc:
-        raise UsageError(str(exc)) from None
+def _trajectory_folder(args):
+    """--save-trajectories (made if missing) or None; --mcap needs it and the viz extra."""
     save = getattr(args, "save_trajectories", None)
     if getattr(args, "mcap", None) is not None and save is None:
         raise UsageError("--mcap needs --save-trajectories DIR (the trial it writes is saved there)")
@@ -309,6 +298,59 @@ def run_sim(args) -> int:
             save.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise UsageError(f"--save-trajectories {save}: cannot create it ({exc.strerror})") from None
+    return save
+
+
+def _result_row(b) -> dict:
+    """One algorithm's row of `kobot sim`'s results."""
+    import numpy as np
+
+    from kobot.sim.metrics import nas_final, summarise
+
+    row = {"algo": b.setup.algo}
+    row.update(summarise(b.nas, b.sample_times_s))
+    # mean NAS over the whole run and over its last half, per trial and their medians over
+    # trials (beside nas_final_*, the last 10 %)
+    whole = np.asarray(b.nas).mean(axis=1)
+    last_half = nas_final(b.nas, 0.5)
+    row["nas_mean_median"] = float(np.median(whole))
+    row["nas_last_half_median"] = float(np.median(last_half))
+    row["nas_mean_per_trial"] = [float(v) for v in whole]
+    row["nas_last_half_per_trial"] = [float(v) for v in last_half]
+    return row
+
+
+def _print_results(args, scenario, out, results, robot_steps, wall) -> None:
+    if args.json:
+        print(json.dumps({**out, "version": kobot_version()}))
+    else:
+        w, h = scenario["arena"]
+        print(f"{w:g} x {h:g} m arena, cue radius {scenario['cue_radius_m']:g} m, "
+              f"{scenario['robots']} robots, {scenario['duration_s']:g} s x {scenario['trials']} "
+              f"trials, seed {scenario['seed']}")
+        print(f"{'algo':10s} {'NAS final median':>17s} {'Q1':>7s} {'Q3':>7s} {'steady state':>14s}"
+              f" {'whole-run mean':>15s} {'last-half mean':>15s}")
+        for r in results:
+            ss = "-" if r["steady_state_s"] is None else f"{r['steady_state_s']:.0f} s"
+            print(f"{r['algo']:10s} {r['nas_final_median']:17.3f} {r['nas_final_q1']:7.3f} "
+                  f"{r['nas_final_q3']:7.3f} {ss:>14s} {r['nas_mean_median']:15.3f} "
+                  f"{r['nas_last_half_median']:15.3f}")
+        print(f"{robot_steps:,} robot-steps in {wall:.1f} s: {robot_steps / wall:,.0f} robot-steps/s")
+
+
+def run_sim(args) -> int:
+
+    from kobot.sim.runner import run_settings
+
+    file_cfg = load_toml(args.config) if args.config else None
+    scenario = build_scenario(args, file_cfg)
+    if scenario["trials"] < 1 or scenario["robots"] < 1:
+        raise UsageError("--trials and --robots must be at least 1")
+    try:
+        setups, world, bp = make_setups(scenario, args)
+    except ScenarioError as exc:
+        raise UsageError(str(exc)) from None
+    save = _trajectory_folder(args)
     t0 = time.perf_counter()
     try:
         if save is not None:
@@ -328,19 +370,7 @@ def run_sim(args) -> int:
         print(f"kobot sim: {exc}", file=sys.stderr)
         return 1
     wall = time.perf_counter() - t0
-    results = []
-    for b in batches:
-        row = {"algo": b.setup.algo}
-        row.update(summarise(b.nas, b.sample_times_s))
-        # mean NAS over the whole run and over its last half, per trial and their medians over
-        # trials (beside nas_final_*, the last 10 %)
-        whole = np.asarray(b.nas).mean(axis=1)
-        last_half = nas_final(b.nas, 0.5)
-        row["nas_mean_median"] = float(np.median(whole))
-        row["nas_last_half_median"] = float(np.median(last_half))
-        row["nas_mean_per_trial"] = [float(v) for v in whole]
-        row["nas_last_half_per_trial"] = [float(v) for v in last_half]
-        results.append(row)
+    results = [_result_row(b) for b in batches]
     if save is not None:
         _save_trajectories(save, scenario, world, batches, every, args.mcap)
     robot_steps = sum(b.robot_steps for b in batches)
@@ -348,21 +378,7 @@ def run_sim(args) -> int:
                 dask_scheduler=args.dask_scheduler, world=world, behaviour=bp)
     out = {"scenario": _jsonable(full), "results": results, "robot_steps": robot_steps,
            "wall_s": round(wall, 3), "robot_steps_per_s": round(robot_steps / wall, 1)}
-    if args.json:
-        print(json.dumps({**out, "version": kobot_version()}))
-    else:
-        w, h = scenario["arena"]
-        print(f"{w:g} x {h:g} m arena, cue radius {scenario['cue_radius_m']:g} m, "
-              f"{scenario['robots']} robots, {scenario['duration_s']:g} s x {scenario['trials']} "
-              f"trials, seed {scenario['seed']}")
-        print(f"{'algo':10s} {'NAS final median':>17s} {'Q1':>7s} {'Q3':>7s} {'steady state':>14s}"
-              f" {'whole-run mean':>15s} {'last-half mean':>15s}")
-        for r in results:
-            ss = "-" if r["steady_state_s"] is None else f"{r['steady_state_s']:.0f} s"
-            print(f"{r['algo']:10s} {r['nas_final_median']:17.3f} {r['nas_final_q1']:7.3f} "
-                  f"{r['nas_final_q3']:7.3f} {ss:>14s} {r['nas_mean_median']:15.3f} "
-                  f"{r['nas_last_half_median']:15.3f}")
-        print(f"{robot_steps:,} robot-steps in {wall:.1f} s: {robot_steps / wall:,.0f} robot-steps/s")
+    _print_results(args, scenario, out, results, robot_steps, wall)
     return 0
 
 

@@ -56,13 +56,15 @@ def measure(n_steps=4096, compiled_reps=50, interpreted_reps=1, seed=0, repeats=
     from kobot.controller.jit import HAVE_NUMBA, compile_njit
 
     p = BehaviourParams.for_simulation(5.0, 10.0)
-    params = p.to_record()
+    interpreted_params = p.to_record()
+    compiled_params = p.to_record(compiled=True)
     obs, rand = bench_streams(seed, n_steps)
     engine = compile_njit(run_many, cache=False) if HAVE_NUMBA else None
     results = {}
     for algo, name in enumerate(A.ALGO_NAMES):
         figures = []
-        for run, reps in ((run_many, interpreted_reps), (engine, compiled_reps)):
+        for run, reps, params in ((run_many, interpreted_reps, interpreted_params),
+                                  (engine, compiled_reps, compiled_params)):
             if run is None:
                 figures.append(None)
                 continue

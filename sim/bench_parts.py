@@ -214,7 +214,7 @@ def measure(trials: int = 8, every_steps: int = 4096, n_snapshots: int = 24,
             replay_steps: int = 64, reps: int = 10, repeats: int = 15, seed: int = 1) -> dict:
     setup = bench_scene(1.0)
     wparams = setup.world.pack()
-    bparams = setup.behaviour_params.to_record()
+    bparams = setup.behaviour_params.to_record(compiled=True)
     code = E.algo_code(setup.algo)
     dt_s = setup.dt_s
     noisy = setup.world.has_noise

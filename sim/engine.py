@@ -317,7 +317,7 @@ def simulate(setup: SimSetup, trials, seed: int, *, engine: str = "numba",
                          f"{wcfg.n_landmarks}: set BehaviourParams(n_landmarks=...) to match")
     code = algo_code(setup.algo)
     wparams = wcfg.pack()
-    bparams = bp.to_record()
+    bparams = bp.to_record(compiled=engine == "numba")
     noisy = wcfg.needs_uniforms
     nz_width = wcfg.noise_width
     nas = np.full((n_trials, setup.n_samples), np.nan)

@@ -14,7 +14,7 @@ def make_setups(scenario: dict, args=None):
     """The simulator's setups for a scenario dict (kobot.cli.sim.build_scenario's, or an
     experiment setting's): one SimSetup per algorithm, the WorldConfig and the behaviour
     parameters (the profile's, with ``args``' behaviour options on top when given)."""
-    from kobot.controller.behaviours.params import from_args
+    from kobot.controller.behaviours.param_options import from_args
     from kobot.sim.engine import SimSetup
     from kobot.sim.profiles import DEFAULT_PROFILE, load_profile
     from kobot.world.config import WorldConfig

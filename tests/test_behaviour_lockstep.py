@@ -104,7 +104,8 @@ def run(engine, algo, params, dt_s, events, rand):
     qs = np.array([params.new_q_table() for _ in range(N_ROBOTS)])
     cmds = np.zeros((events.shape[0], N_ROBOTS, L.CMD_SIZE))
     modes = np.zeros((events.shape[0], N_ROBOTS))
-    engine(algo, states, qs, params.to_record(), events, rand, dt_s, cmds, modes)
+    engine(algo, states, qs, params.to_record(compiled=engine is not run_swarm), events, rand,
+           dt_s, cmds, modes)
     return states, qs, cmds, modes
 
 

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from kobot.controller.behaviours import layout as L
-from kobot.controller.behaviours.params import BehaviourParams, add_arguments, from_args
+from kobot.controller.behaviours.param_options import add_arguments, from_args
+from kobot.controller.behaviours.params import BehaviourParams
 
 
 def test_the_simulation_action_set_is_four_lengths_of_the_diagonal_by_eleven_angles():
@@ -93,7 +94,7 @@ def test_every_number_field_has_physical_bounds_and_robot_facts_come_from_robot_
     from kobot.protocol.generated.robot import AXLE_M, TRACK_SPEED_MAX_M_S
 
     numbers = [f.name for f in dataclasses.fields(BehaviourParams)
-               if f.name not in bp._CHOICES]
+               if f.name not in bp.CHOICES]
     assert sorted(set(numbers) - set(bp.BOUNDS)) == []
     assert bp.ROBOT_BOUNDS["u_max_m_s"][1] == TRACK_SPEED_MAX_M_S
     assert bp.ROBOT_BOUNDS["omega_max_rad_s"][1] == 2 * TRACK_SPEED_MAX_M_S / AXLE_M

@@ -161,17 +161,8 @@ PY_FOLDERS = ORDER + ("top", "scripts")
 ALLOWED = {
     ("function", "sim/engine.py", "simulate"),                  # simspeed
     ("function", "world/contacts.py", "solve_contacts"),        # simspeed
-    ("file", "controller/behaviours/params.py"),                # rooms
     ("file", "controller/comms.py"),                            # rooms
     ("file", "controller/supervision.py"),                      # rooms
-    ("file", "cli/run.py"),                                     # rooms
-    ("function", "cli/run.py", "run_robot"),                    # rooms
-    ("function", "cli/run.py", "register"),                     # rooms
-    ("function", "cli/run.py", "run_emulate"),                  # rooms
-    ("function", "cli/nas.py", "run"),                          # rooms
-    ("function", "cli/sim.py", "run_sim"),                      # rooms
-    ("function", "sim/tracking/motive.py", "read_optitrack"),   # rooms
-    ("function", "sim/tracking/vicon.py", "read_vicon"),        # rooms
     ("function", "firmware/llc_bluepill/board/main.c", "main"),                 # rooms
     ("function", "firmware/llc_bluepill/core/llc_core.c", "llc_core_cycle"),    # rooms
     ("function", "firmware/common/kobot_regfile.c", "apply_write"),             # rooms

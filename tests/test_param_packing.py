@@ -60,9 +60,13 @@ def test_every_behaviour_field_is_packed_at_its_own_slot():
 def test_the_record_has_a_field_per_slot_then_the_actions():
     assert P.record_dtype().names == tuple(n.lower() for n in P.PARAM_SLOTS) + (
         "action_length_m", "action_angle_rad")
+    assert P.BehaviourRecord._fields == P.record_dtype().names
     r = BehaviourParams.for_robot().to_record()
-    assert r.n_actions == 6 and r.action_length_m.dtype == np.float64
-    assert list(r.action_length_m[6:]) == [0.0] * (P.MAX_ACTIONS - 6)
+    assert r.n_actions == 6 and list(r.action_length_m) == [1.0, 1.0, 1.0, 1.4, 1.4, 1.4]
+    c = BehaviourParams.for_robot().to_record(compiled=True)
+    assert all(getattr(c, name) == getattr(r, name) for name in P.RECORD_FIELDS)
+    assert list(c.action_length_m[:6]) == list(r.action_length_m)
+    assert list(c.action_length_m[6:]) == [0.0] * (P.MAX_ACTIONS - 6)
 
 
 def test_choice_fields_pack_their_codes():

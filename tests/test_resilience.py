@@ -579,7 +579,7 @@ def test_kobot_run_takes_its_sequence_numbers_from_the_persisted_boot_counter(tm
     import logging
     import types
 
-    from kobot.cli.run import _open_link, _report
+    from kobot.cli.run_robot import _open_link, _report
     from kobot.controller.config import RobotConfig
 
     cfg = RobotConfig(robot_id=3, swarm_key=bytes(32), udp_port=0,

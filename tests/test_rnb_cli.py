@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 
 from kobot.cli.main import main
-from kobot.cli.run import _check_rnb_id
+from kobot.cli.run_robot import _check_rnb_id
 from kobot.emulator.bridge import serve
 from kobot.emulator.swarm import EmulatedSwarm, emulator_world_config
 from kobot.protocol.client import RnbClient

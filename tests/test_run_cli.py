@@ -9,7 +9,7 @@ import pytest
 
 from kobot.cli import main as cli
 from kobot.cli.bench import bench_controller
-from kobot.cli.run import calibrate_floor, load_floor_file
+from kobot.cli.floor_calibration import calibrate_floor, load_floor_file
 from kobot.emulator.bridge import serve
 from kobot.emulator.llc_board import FLOOR_BLACK_ADC, FLOOR_WHITE_ADC
 from kobot.emulator.swarm import EmulatedSwarm, emulator_world_config

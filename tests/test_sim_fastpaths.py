@@ -96,8 +96,7 @@ def _steer_general(goal_x, goal_y, goal_dist_m, px, py, params, dt_s):
 @pytest.mark.parametrize("goal", [(1.0, 0.0, math.inf), (0.25, 0.0, 0.25), (1.0, 0.0, 0.01),
                                   (3.0, 0.0, 3.0), (1.0, 1e-3, 1.0), (-1.0, 0.0, 1.0)])
 def test_a_robot_on_a_clear_path_steers_exactly_as_the_general_formula_says(goal, gamma):
-    params = BehaviourParams.for_simulation(5.0, 10.0).to_record()
-    params.avoid_gamma = gamma
+    params = BehaviourParams.for_simulation(5.0, 10.0).to_record()._replace(avoid_gamma=gamma)
     obs = new_observation()
     obs[L.OBS_DT_S] = 0.512
     goal_x, goal_y, dist = goal

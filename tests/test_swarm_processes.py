@@ -163,7 +163,7 @@ def test_the_supervision_benchmark_hears_and_commands_every_robot():
 
 
 def test_the_status_reads_the_battery_from_the_robots_ina219():
-    from kobot.cli.run import _battery_monitor
+    from kobot.cli.run_robot import _battery_monitor
     from kobot.emulator.swarm import EmulatedSwarm, emulator_world_config
     from kobot.protocol.transport import SMBusTransport
 
@@ -181,7 +181,7 @@ def test_the_status_reads_the_battery_from_the_robots_ina219():
     assert _battery_monitor(NoChip()) is None
     # over a serial bridge the INA219 is reached as the boards are (kobot emulate's bridge; the
     # browser test sees its 3.90 V on the dashboard)
-    from kobot.cli.run import _TransportBus
+    from kobot.cli.run_robot import _TransportBus
 
     bridged = _battery_monitor(type("Bridge", (), {
         "write_read": lambda self, a, d, n: SMBusTransport(swarm.robots[0].bus).write_read(a, d, n),

@@ -9,9 +9,9 @@ set and the lab's cue threshold); override anything with keyword arguments, ``fr
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import math
+from collections import namedtuple
 from dataclasses import dataclass, fields
 
 from kobot.controller.packing import pack_fields, packed, slot_layout, unpacked
@@ -188,7 +188,7 @@ def _number(name, value):
         raise ValueError(f"behaviour parameter {name} must be a number, got {value!r}") from None
 
 
-_CHOICES = {
+CHOICES = {
     "avoid_force": AVOID_FORCE_NAMES,
     "wait_formula": tuple(WAIT_FORMULA_NAMES),
     "epsilon_schedule": tuple(EPS_SCHEDULE_NAMES),
@@ -323,7 +323,7 @@ class BehaviourParams:
             value = getattr(self, f.name)
             if f.name in ("action_lengths_m", "action_angles_rad"):
                 value = tuple(_number(f.name, v) for v in value)
-            elif f.name in _CHOICES:
+            elif f.name in CHOICES:
                 value = str(value)
             elif f.name == "wait_const" and value is None:
                 continue
@@ -481,22 +481,29 @@ class BehaviourParams:
 
         return np.full((self.n_states, self.n_actions), np.nan)
 
-    def to_record(self):
-        """The typed record the step functions read (``params.w_max_s``): a numpy record of
-        dtype :func:`record_dtype`, one float per packed field (choices as their codes), then
-        the action set (the first ``n_actions`` entries of two arrays). Numba passes a record
-        by reference and compiles each field to a load at a fixed offset, as fast as the flat
-        array it replaces; the Pi reads the same record interpreted."""
+    def to_record(self, compiled: bool = False):
+        """The typed record the step functions read (``params.w_max_s``): one float per packed
+        field (choices as their codes), then the action set as two arrays.
+
+        Interpreted (the Pi, the emulator, ``--engine python``): a namedtuple
+        (:data:`BehaviourRecord`), whose fields Python reads fastest. ``compiled``: the same
+        fields as a numpy record of dtype :func:`record_dtype`, the actions padded to
+        MAX_ACTIONS, which numba passes by reference and reads at fixed offsets (a namedtuple
+        would be passed field by field to every call)."""
         import numpy as np
 
-        record = np.zeros(1, dtype=record_dtype()).view(np.recarray)[0]
         values = [0.0] * len(PARAM_SLOTS)
         pack_fields(self, values, PARAM_SLOTS)
         values[PARAM_SLOTS["N_ACTIONS"]] = float(self.n_actions)
+        actions = [self.action(i) for i in range(self.n_actions)]
+        if not compiled:
+            return BehaviourRecord(*values, np.array([a[0] for a in actions], dtype=np.float64),
+                                   np.array([a[1] for a in actions], dtype=np.float64))
+        record = np.zeros(1, dtype=record_dtype()).view(np.recarray)[0]
         for name, value in zip(RECORD_FIELDS, values):
             setattr(record, name, value)
-        for i in range(self.n_actions):
-            record.action_length_m[i], record.action_angle_rad[i] = self.action(i)
+        for i, (length_m, angle_rad) in enumerate(actions):
+            record.action_length_m[i], record.action_angle_rad[i] = length_m, angle_rad
         return record
 
 
@@ -505,7 +512,11 @@ class BehaviourParams:
 PARAM_SLOTS = slot_layout(BehaviourParams, extra=("N_ACTIONS",))
 #: the record's number fields: each slot's name in lower case (``w_max_s``, ``eps_schedule``)
 RECORD_FIELDS = tuple(name.lower() for name in PARAM_SLOTS)
-#: room for the action set in the record (a fixed size, so one compiled simulator serves all)
+#: the interpreted record: RECORD_FIELDS, then ``action_length_m`` and ``action_angle_rad``
+BehaviourRecord = namedtuple("BehaviourRecord",
+                             RECORD_FIELDS + ("action_length_m", "action_angle_rad"),
+                             module=__name__)
+#: room for the action set in the compiled record (a fixed size, so one compiled simulator serves all)
 MAX_ACTIONS = 256
 _RECORD_DTYPE = None
 
@@ -522,149 +533,3 @@ def record_dtype():
                                  + [("action_length_m", np.float64, (MAX_ACTIONS,)),
                                     ("action_angle_rad", np.float64, (MAX_ACTIONS,))])
     return _RECORD_DTYPE
-
-
-# --- command line --------------------------------------------------------------------------------
-
-
-def _float_list(text):
-    try:
-        values = tuple(float(v) for v in text.split(",") if v.strip())
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
-    if not values:
-        raise argparse.ArgumentTypeError("expected at least one number")
-    return values
-
-
-_UNITS = (("_m_s", "m/s"), ("_rad_s", "rad/s"), ("_per_s", "1/s"), ("_hz", "Hz"), ("_rad", "rad"),
-          ("_m", "m"), ("_s", "s"))
-
-
-def field_unit(name):
-    """The unit a field's name ends in ("w_max_s" -> "s"), "" when it has none."""
-    for suffix, unit in _UNITS:
-        if name.endswith(suffix):
-            return unit
-    return ""
-
-
-def format_value(value, unit=""):
-    """A default as a person reads it: 4 significant digits, the unit, radians also in degrees."""
-    if isinstance(value, tuple):
-        if unit == "rad":
-            return (", ".join(f"{v:.4g}" for v in value) + " rad ("
-                    + ", ".join(f"{math.degrees(v):.4g}°" for v in value) + ")")
-        return ", ".join(f"{v:.4g}" for v in value) + (f" {unit}" if unit else "")
-    if isinstance(value, str):
-        return value
-    if isinstance(value, float) and math.isinf(value):
-        return "inf (no limit)" if value > 0 else "-inf"
-    text = f"{value:.4g}"
-    if isinstance(value, (int, float)) and float(value).is_integer() and abs(value) < 1e9:
-        text = str(int(value))
-    if unit == "Hz" and value > 0:
-        return f"{text} Hz (every {1.0 / value:.4g} s)"
-    if unit == "rad":
-        return f"{text} rad ({math.degrees(value):.4g}°)"
-    return f"{text} {unit}" if unit else text
-
-
-def field_docs(cls=None):
-    """{field: its comment in this file}: the ``#:`` lines above a field and the ``#`` comment on
-    it. The comments are the fields' one documentation; --help shows them."""
-    import ast
-    import inspect
-    import io
-    import tokenize
-
-    cls = cls or BehaviourParams
-    try:
-        source = inspect.getsource(cls)
-    except (OSError, TypeError):  # no source (frozen install): help without descriptions
-        return {}
-    comments = {}
-    for tok in tokenize.generate_tokens(io.StringIO(source).readline):
-        if tok.type == tokenize.COMMENT:
-            comments[tok.start[0]] = tok.string
-    docs = {}
-    body = ast.parse(source).body[0].body
-    for node in body:
-        if not isinstance(node, ast.AnnAssign) or not isinstance(node.target, ast.Name):
-            continue
-        above = []
-        line = node.lineno - 1
-        while comments.get(line, "").startswith("#:"):
-            above.insert(0, comments[line][2:].strip())
-            line -= 1
-        after = [comments[n][1:].strip() for n in range(node.lineno, node.end_lineno + 1)
-                 if n in comments and not comments[n].startswith("#:")]
-        text = " ".join(above + after).strip()
-        if text:
-            docs[node.target.id] = text
-    return docs
-
-
-def _help(text):
-    return text.replace("%", "%%")  # argparse formats help strings with %
-
-
-def add_arguments(parser, defaults=None, whose="", action_set_per_arena=False):
-    """Add one --option per BehaviourParams field (e.g. --w-max-s 90) to an argparse parser.
-
-    ``defaults`` is the BehaviourParams the command starts from (``for_robot()`` for `kobot run`,
-    ``for_simulation`` for `kobot sim`), so --help shows the values that command really uses;
-    ``whose`` says so in the group's title ("the robot's"); ``action_set_per_arena``: the
-    command derives the action set from its arena (the simulation's), so help says how.
-    """
-    title = "behaviour parameters (SI units; see controller/behaviours/README.md)"
-    if whose:
-        title = f"behaviour parameters, with {whose} defaults (SI units; see controller/behaviours/README.md)"
-    group = parser.add_argument_group(title)
-    defaults = defaults if defaults is not None else BehaviourParams()
-    docs = field_docs()
-    for f in fields(BehaviourParams):
-        option = "--" + f.name.replace("_", "-")
-        unit = field_unit(f.name)
-        default = getattr(defaults, f.name)
-        doc = docs.get(f.name, "")
-        doc = (doc + "; ") if doc else ""
-        metavar = unit.upper() if unit else "X"
-        if f.name in ("action_lengths_m", "action_angles_rad"):
-            if not action_set_per_arena:
-                shown = format_value(default, unit)
-            elif unit == "m":
-                shown = ("the arena's diagonal times "
-                         + ", ".join(f"{v:g}" for v in SIM_LENGTH_FRACTIONS))
-            else:
-                shown = (f"{SIM_ANGLES_DEG[0]:g}..{SIM_ANGLES_DEG[-1]:g}° in "
-                         f"{SIM_ANGLES_DEG[1] - SIM_ANGLES_DEG[0]:g}° steps")
-            group.add_argument(option, dest="bp_" + f.name, type=_float_list, default=None,
-                               metavar=f"{metavar},...",
-                               help=_help(f"{doc}comma-separated {unit} (default {shown})"))
-        elif f.name in _CHOICES:
-            group.add_argument(option, dest="bp_" + f.name, choices=_CHOICES[f.name], default=None,
-                               help=_help(f"{doc}default {default}"))
-        elif f.name == "n_landmarks":
-            group.add_argument(option, dest="bp_" + f.name, type=int, default=None, metavar="N",
-                               help=_help(f"{doc}default {default}"))
-        elif f.name == "wait_const" and default is None:
-            group.add_argument(option, dest="bp_" + f.name, type=float, default=None,
-                               metavar=metavar,
-                               help=_help(f"{doc}default {format_value(LAB_WAIT_CONST)} with "
-                                          f"--wait-formula quadratic, "
-                                          f"{format_value(LINEAR_WAIT_CONST)} with linear"))
-        else:
-            group.add_argument(option, dest="bp_" + f.name, type=float, default=None,
-                               metavar=metavar,
-                               help=_help(f"{doc}default {format_value(default, unit)}"))
-
-
-def from_args(namespace, base):
-    """`base` with every behaviour option given on the command line applied."""
-    changes = {}
-    for name in BehaviourParams.field_names():
-        value = getattr(namespace, "bp_" + name, None)
-        if value is not None:
-            changes[name] = value
-    return base.replace(**changes) if changes else base

@@ -13,17 +13,9 @@ from .model import LENGTH_TO_M, Capture, Series, TrackingFormatError
 _MOTIVE_LABELS = ("type", "name", "id", "parent")
 
 
-def read_optitrack(path: Path) -> Capture:
-    rows = _rows(path)
-    first = _content(rows)
-    if first is None:
-        raise TrackingFormatError(f"{path}: the file is empty")
-    meta_line, meta = first
-    if meta[0].lower() in _MOTIVE_ROW_TYPES:
-        return _read_motive_rows(path, rows, first)
-    if meta[0].lower() != "format version":
-        raise _err(path, meta_line, "expected 'Format Version' as the first cell (a Motive CSV "
-                                    f"export with its header on), got {meta[0]!r}", 1)
+def _motive_settings(path, meta_line, meta):
+    """(settings, format version, length unit, its scale to m, frame rate or None) from the
+    'Format Version' row of a Motive 1.2+ export."""
     settings: dict[str, tuple[str, int]] = {}
     for i in range(0, len(meta) - 1, 2):
         if meta[i]:
@@ -49,6 +41,12 @@ def read_optitrack(path: Path) -> Capture:
                                             f"{settings[key][0]!r}", settings[key][1],
                            key.title()) from None
             break
+    return settings, version, unit, scale, rate
+
+
+def _motive_header(path, rows, meta_line):
+    """(labelled rows {type, name, id: (line, cells)}, the quantity row, the column header's
+    line and cells) of the rows between 'Format Version' and the 'Frame,Time,...' header."""
     header: list[tuple[int, list[str]]] = []
     axis_line, axis = None, None
     for line, cells in rows:
@@ -80,12 +78,12 @@ def read_optitrack(path: Path) -> Capture:
     if "type" not in labelled or "name" not in labelled:
         raise _err(path, axis_line, "expected a Type row and a Name row above the column header "
                                     "(export from Motive with the header on)")
-    lower_axis = [c.lower() for c in axis]
-    time_col = next((j for j, c in enumerate(lower_axis) if c in ("time (seconds)", "time")), None)
-    if time_col is None:
-        raise _err(path, axis_line, f"expected 'Time (Seconds)', got {_cell(axis, 1)!r}", 2,
-                   "the time column")
-    first_data = time_col + 1 + (1 if _cell(lower_axis, time_col + 1) == "timecode" else 0)
+    return labelled, quantity, axis_line, axis
+
+
+def _motive_columns(path, labelled, quantity, axis_line, axis, first_data):
+    """(kind, the X/Y/Z position columns, their descriptions, one label per body or marker):
+    rigid bodies when the export has any, else markers."""
     types, names = labelled["type"][1], labelled["name"][1]
     ids = labelled.get("id", (0, []))[1]
     qty = quantity[1]
@@ -125,6 +123,30 @@ def read_optitrack(path: Path) -> Capture:
             columns.append(cols[a])
             whats.append(f"{a} of {name} Position")
         labels.append(name if name_count[name] == 1 else f"{name} ({ident})")
+    return kind, columns, whats, labels
+
+
+def read_optitrack(path: Path) -> Capture:
+    rows = _rows(path)
+    first = _content(rows)
+    if first is None:
+        raise TrackingFormatError(f"{path}: the file is empty")
+    meta_line, meta = first
+    if meta[0].lower() in _MOTIVE_ROW_TYPES:
+        return _read_motive_rows(path, rows, first)
+    if meta[0].lower() != "format version":
+        raise _err(path, meta_line, "expected 'Format Version' as the first cell (a Motive CSV "
+                                    f"export with its header on), got {meta[0]!r}", 1)
+    settings, version, unit, scale, rate = _motive_settings(path, meta_line, meta)
+    labelled, quantity, axis_line, axis = _motive_header(path, rows, meta_line)
+    lower_axis = [c.lower() for c in axis]
+    time_col = next((j for j, c in enumerate(lower_axis) if c in ("time (seconds)", "time")), None)
+    if time_col is None:
+        raise _err(path, axis_line, f"expected 'Time (Seconds)', got {_cell(axis, 1)!r}", 2,
+                   "the time column")
+    first_data = time_col + 1 + (1 if _cell(lower_axis, time_col + 1) == "timecode" else 0)
+    kind, columns, whats, labels = _motive_columns(path, labelled, quantity, axis_line, axis,
+                                                   first_data)
     times, frames, values = [], [], []
     rows.raw = True
     for line, cells in rows:

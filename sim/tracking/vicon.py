@@ -31,6 +31,55 @@ def _section_titles(path: Path) -> list[tuple[int, str]]:
     return titles
 
 
+def _vicon_groups(path, kind, title, names, axis, units, names_line, axis_line, units_line):
+    """{subject or segment name: {axis letter: (column, scale to m)}} from the section's name,
+    axis and units rows; the rotation columns of objects are checked and skipped."""
+    wanted = ("X", "Y", "Z") if kind == "markers" else ("TX", "TY", "TZ")
+    rotations = () if kind == "markers" else ("RX", "RY", "RZ")
+    groups: dict[str, dict[str, tuple[int, float]]] = {}
+    current = None
+    for j in range(2, len(axis)):
+        if _cell(names, j):
+            current = _vicon_name(_cell(names, j))
+        a = axis[j].upper()
+        if a not in wanted and a not in rotations:
+            continue
+        if current is None:
+            raise _err(path, names_line, f"expected a subject name at or before this column "
+                                         f"(above {axis[j]})", j + 1)
+        unit = _cell(units, j).lower()
+        what = f"{axis[j]} of {current}"
+        if a in rotations:
+            if unit not in ANGLE_TO_RAD:
+                raise _err(path, units_line, f"expected an angle unit (deg or rad), got {unit!r}",
+                           j + 1, what)
+            continue
+        if unit not in LENGTH_TO_M:
+            raise _err(path, units_line, f"expected a length unit (mm, cm or m), got {unit!r}",
+                       j + 1, what)
+        groups.setdefault(current, {})[a[-1]] = (j, LENGTH_TO_M[unit])
+    if not groups:
+        raise _err(path, axis_line, f"no {'/'.join(wanted)} columns in the {title.title()} "
+                                    "section")
+    return groups
+
+
+def _vicon_series(groups, kind, t, v) -> list:
+    """One Series per marker (markers) or per robot (objects: the subject when it has one
+    segment, else each segment)."""
+    subjects = [n.split(":", 1)[0] if ":" in n else None for n in groups]
+    series = []
+    for i, name in enumerate(groups):
+        subject = subjects[i]
+        if kind == "bodies":
+            # one segment per subject: the robot is the subject; several: each segment is one
+            label = subject if subject and subjects.count(subject) == 1 else name
+            series.append(Series(label, t, v[:, 3 * i:3 * i + 3]))
+        else:
+            series.append(Series(name, t, v[:, 3 * i:3 * i + 3], subject))
+    return series
+
+
 def read_vicon(path: Path) -> Capture:
     titles = _section_titles(path)
     usable = [(line, t) for line, t in titles if t in VICON_SECTIONS]
@@ -63,33 +112,8 @@ def read_vicon(path: Path) -> Capture:
         raise _err(path, axis_line, f"expected 'Frame,Sub Frame' here, got "
                                     f"{','.join(axis[:2])!r}", 1)
     units_line, units = next_row("its units row")
-    wanted = ("X", "Y", "Z") if kind == "markers" else ("TX", "TY", "TZ")
-    rotations = () if kind == "markers" else ("RX", "RY", "RZ")
-    groups: dict[str, dict[str, tuple[int, float]]] = {}
-    current = None
-    for j in range(2, len(axis)):
-        if _cell(names, j):
-            current = _vicon_name(_cell(names, j))
-        a = axis[j].upper()
-        if a not in wanted and a not in rotations:
-            continue
-        if current is None:
-            raise _err(path, names_line, f"expected a subject name at or before this column "
-                                         f"(above {axis[j]})", j + 1)
-        unit = _cell(units, j).lower()
-        what = f"{axis[j]} of {current}"
-        if a in rotations:
-            if unit not in ANGLE_TO_RAD:
-                raise _err(path, units_line, f"expected an angle unit (deg or rad), got {unit!r}",
-                           j + 1, what)
-            continue
-        if unit not in LENGTH_TO_M:
-            raise _err(path, units_line, f"expected a length unit (mm, cm or m), got {unit!r}",
-                       j + 1, what)
-        groups.setdefault(current, {})[a[-1]] = (j, LENGTH_TO_M[unit])
-    if not groups:
-        raise _err(path, axis_line, f"no {'/'.join(wanted)} columns in the {title.title()} "
-                                    "section")
+    groups = _vicon_groups(path, kind, title, names, axis, units, names_line, axis_line,
+                           units_line)
     columns, whats, scales = [], [], []
     for name, cols in groups.items():
         for a in "XYZ":
@@ -114,16 +138,7 @@ def read_vicon(path: Path) -> Capture:
     f = np.array(frames)
     t = (f - 1.0) / rate
     v = np.array(values, dtype=np.float64).reshape(len(frames), len(columns)) * np.array(scales)
-    subjects = [n.split(":", 1)[0] if ":" in n else None for n in groups]
-    series = []
-    for i, name in enumerate(groups):
-        subject = subjects[i]
-        if kind == "bodies":
-            # one segment per subject: the robot is the subject; several: each segment is one
-            label = subject if subject and subjects.count(subject) == 1 else name
-            series.append(Series(label, t, v[:, 3 * i:3 * i + 3]))
-        else:
-            series.append(Series(name, t, v[:, 3 * i:3 * i + 3], subject))
+    series = _vicon_series(groups, kind, t, v)
     what = "markers" if kind == "markers" else "objects"
     return Capture(str(path), "vicon", kind, series, "z", rate_hz=rate, first_frame=frames[0],
                    first_time_s=float(t[0]),
