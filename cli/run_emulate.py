@@ -142,6 +142,7 @@ def run_emulate(args) -> int:
                               log_dir=args.log_dir, faults=faults,
                               max_failed_cycles=args.max_failed_cycles, on_sample=on_sample,
                               stop_event=stop, link_grace_s=args.link_grace_s,
+                              sharing=args.sharing or "wifi",
                               **({} if args.boards == "core" else {"boards": args.boards}))
     except (ValueError, StateMismatchError, ImportError) as exc:
         return error(str(exc))

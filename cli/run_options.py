@@ -68,6 +68,9 @@ def add_run_parsers(subparsers, run, run_calibrate_floor) -> None:
     p.add_argument("--log-mcap", metavar="FILE", default=None,
                    help="when the run ends, also write its log as MCAP for Foxglove (needs --log, "
                         "or --log-dir with --emulate; the viz extra; docs/foxglove/)")
+    p.add_argument("--sharing", choices=("wifi", "ir"), default=None,
+                   help="SRLA: swap Q-tables over Wi-Fi (UDP, the default) or over the RnB "
+                        "board's infrared link (default: the config's swarm.sharing)")
     p.add_argument("--period-s", type=_positive(float, "a period", "s"), default=0.1, metavar="S",
                    help="control period in seconds (default 0.1: 10 Hz)")
     p.add_argument("--max-failed-cycles", type=_positive(int, "a number of cycles"), default=30,

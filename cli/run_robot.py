@@ -90,6 +90,7 @@ def _state_store(args, cfg, spec, shape, params):
 
 def run_robot(args) -> int:
     from kobot.controller.behaviours.dispatch import algo_code, uses_q_table
+    from kobot.controller.irshare import SHARE_WINDOW_S, ir_link
     from kobot.controller.odometry import Odometry
     from kobot.controller.robot import NoCamera, RobotController
     from kobot.protocol.client import LlcClient, RnbClient
@@ -112,7 +113,8 @@ def run_robot(args) -> int:
     try:
         if spec.needs_landmarks:
             camera = _open_camera(args, cfg, params)
-        if spec.shares:
+        sharing = args.sharing or cfg.sharing
+        if spec.shares and sharing == "wifi":
             link = _open_link(cfg, shape)
         if args.log:
             log_file = open(args.log, "a", encoding="utf-8")  # noqa: SIM115 - closed below
@@ -124,8 +126,11 @@ def run_robot(args) -> int:
                          "device / URL (--serial, --bus) and its permissions",
                          EXIT_BOARD_FAILURE)
         llc, rnb = LlcClient(transport), RnbClient(transport)
+        if spec.shares and sharing == "ir":
+            link = ir_link(rnb, robot_id, cfg.swarm_key, shape)
         controller = RobotController(
             llc, rnb, algo=args.algo, robot_id=robot_id, params=params, seed=args.seed,
+            share_window_s=SHARE_WINDOW_S[sharing],
             camera=camera, landmark_ids=args.landmark_ids, odometry=Odometry(cal), link=link,
             store=store, log_file=log_file, period_s=args.period_s,
             max_failed_cycles=args.max_failed_cycles, link_grace_s=args.link_grace_s)
@@ -304,7 +309,10 @@ def _report(controller, link, args) -> None:
              {k: v for k, v in s.failures.items() if v}, s.q_updates, s.saves, s.save_failures,
              s.board_resets, s.reconnects)
     summary = {"robot_id": controller.robot_id, "algo": args.algo, **s.summary()}
-    if link is not None:
+    if link is not None and hasattr(link, "ir_summary"):
+        summary.update(link.ir_summary())
+        log.info("IR link: %s", link.ir_summary())
+    elif link is not None:
         udp = link.stats.as_dict()
         udp["sent"] = link.send_stats.sent
         udp["send_errors"] = link.send_stats.errors

@@ -159,8 +159,6 @@ PY_FOLDERS = ORDER + ("top", "scripts")
 # An entry that is no longer an offender fails the test too, so the list cannot go stale.
 # ("file", path) or ("function", path, name)
 ALLOWED = {
-    ("function", "sim/engine.py", "simulate"),                  # simspeed
-    ("function", "world/contacts.py", "solve_contacts"),        # simspeed
     ("file", "controller/comms.py"),                            # rooms
     ("file", "controller/supervision.py"),                      # rooms
     ("function", "firmware/llc_bluepill/board/main.c", "main"),                 # rooms

@@ -19,9 +19,9 @@ from kobot.controller.behaviours import layout as L
 from kobot.controller.behaviours.dispatch import algo_code, behaviour_step
 from kobot.controller.behaviours.epsilon import epsilon_for, keep_smaller_epsilon
 from kobot.controller.behaviours.params import BehaviourParams
-from kobot.controller.behaviours.srla import share_at_meetings
 from kobot.controller.behaviours.state import new_command, new_observation, new_state
 from kobot.sim.engine import SimSetup, simulate
+from kobot.sim.exchange import share_at_meetings
 from kobot.sim.profiles import load_profile
 from kobot.world import engine as W
 
