@@ -118,24 +118,34 @@ def _sim_cached() -> bool | None:
     return all(is_cached(f) for f in compiled_functions())
 
 
-def _start_sim_compile() -> subprocess.Popen | None:
-    """With a cold cache, compile the batch simulator in another process while parts 1 and 2
-    run here (they use one core; the compile, ~35 s of CPU, takes the other): part 3 then loads
-    it. None when there is nothing to compile."""
+def compile_sim_if_cold() -> None:
+    """What the demo's second process does: with a cold cache, say so and compile the batch
+    simulator (a warm one: nothing)."""
     if _sim_cached() is not False:
-        return None
+        return
     print(f"  compiling the batch simulator in the background for part 3 (about "
           f"{COMPILE_ABOUT_S['sim']} s of CPU, once)", flush=True)
-    return subprocess.Popen([sys.executable, "-c", "from kobot.sim.engine import warm_up; warm_up()"],
+    from kobot.sim.engine import warm_up
+
+    warm_up()
+
+
+def _start_sim_compile() -> subprocess.Popen:
+    """A second process that compiles the batch simulator when its cache is cold, while parts 1
+    and 2 run here (they use one core; the compile, ~35 s of CPU, takes the other): part 3 then
+    loads it. Even the look at the cache (importing the simulator) happens there, off the
+    critical path; with a warm cache the process just ends."""
+    return subprocess.Popen([sys.executable, "-c",
+                             "from kobot.cli.demo import compile_sim_if_cold; compile_sim_if_cold()"],
                             env=dict(os.environ, KOBOT_JIT_ANNOUNCED="1"),
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True)
 
 
 def _wait_for_sim_compile(proc: subprocess.Popen | None) -> None:
     """Part 3 starts once the background compile is done; if it failed, part 3 compiles."""
     if proc is None:
         return
-    if proc.poll() is None:
+    if proc.poll() is None and _sim_cached() is False:
         print("  waiting for the batch simulator's compilation to finish", flush=True)
     _out, err = proc.communicate()
     if proc.returncode != 0:

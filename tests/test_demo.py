@@ -24,12 +24,13 @@ def test_the_demo_runs_end_to_end_and_prints_its_three_parts(tmp_path):
 
 
 def test_a_cold_cache_compiles_the_batch_simulator_beside_parts_1_and_2(monkeypatch, capsys):
-    """With nothing cached, the simulator's compile starts at once in another process (parts 1
-    and 2 keep one core busy, it takes the other) and part 3 waits for it; a failed one says so
-    and part 3 compiles itself."""
+    """A second process starts at once (parts 1 and 2 keep one core busy, it takes the other):
+    it looks at the cache and, when cold, says so and compiles; part 3 waits for it, and a
+    failed one is said and part 3 compiles itself."""
     import subprocess
 
     from kobot.cli import demo
+    from kobot.sim import engine
 
     started = []
 
@@ -45,15 +46,21 @@ def test_a_cold_cache_compiles_the_batch_simulator_beside_parts_1_and_2(monkeypa
             self.returncode = 1
             return "", "Traceback ...\nMemoryError: out of memory\n"
 
-    monkeypatch.setattr(demo, "_sim_cached", lambda: False)
     monkeypatch.setattr(subprocess, "Popen", Compile)
     proc = demo._start_sim_compile()
     ((argv, announced),) = started
-    assert "warm_up()" in argv[-1] and announced == "1"
+    assert "compile_sim_if_cold()" in argv[-1] and announced == "1"
+    monkeypatch.setattr(demo, "_sim_cached", lambda: False)
     demo._wait_for_sim_compile(proc)
     out = capsys.readouterr().out
-    assert "compiling the batch simulator in the background" in out
     assert "waiting for the batch simulator's compilation" in out
     assert "background compilation failed (MemoryError: out of memory): compiling here" in out
+    # the second process itself: compiles only a cold cache, and says so first
+    compiled = []
+    monkeypatch.setattr(engine, "warm_up", lambda: compiled.append(1))
+    demo.compile_sim_if_cold()
+    assert compiled == [1]
+    assert "compiling the batch simulator in the background" in capsys.readouterr().out
     monkeypatch.setattr(demo, "_sim_cached", lambda: True)
-    assert demo._start_sim_compile() is None
+    demo.compile_sim_if_cold()
+    assert compiled == [1] and capsys.readouterr().out == ""
