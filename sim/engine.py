@@ -23,10 +23,9 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from kobot.controller.behaviours.algorithms import ALGO_NAMES, ALGO_SHARES
 from kobot.controller.behaviours.dispatch import algo_code, behaviour_step, uses_q_table
 from kobot.controller.behaviours.layout import (
-    ALGO_NAMES,
-    ALGO_SHARES,
     CMD_AIMED,
     CMD_OMEGA_RAD_S,
     CMD_SIZE,
@@ -406,7 +405,7 @@ def _run_chunks(setup: SimSetup, rs: RunState, nas, merges, sent_back, sample_at
     noisy = wcfg.needs_uniforms
     nz_width = wcfg.noise_width
     wparams = wcfg.pack()
-    bparams = setup.behaviour_params.to_array()
+    bparams = setup.behaviour_params.to_record(compiled=engine == "numba")
     code = algo_code(setup.algo)
     per_step = RAND_PER_STEP + (nz_width if noisy else 0)
     chunk = max(1, min(_MAX_CHUNK_STEPS, _CHUNK_FLOATS // (n_trials * n * per_step)))

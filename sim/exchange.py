@@ -12,7 +12,6 @@ from kobot.controller.behaviours.layout import (
     CMD_PARTNER_ID,
     CMD_SHARE,
     CMD_WAITING,
-    PARAM_SHARING_RULE,
     SHARE_CUE_MAX_ALL,
     SHARE_MEET_AVERAGE,
 )
@@ -94,7 +93,7 @@ def share_at_meetings(bparams, qt, ct, st):
 @jitable
 def share(bparams, qt, ct, st):
     """The SRLA exchange of one trial and step under the profile's sharing rule."""
-    rule = int(bparams[PARAM_SHARING_RULE])
+    rule = int(bparams.sharing_rule)
     if rule == SHARE_CUE_MAX_ALL:
         return share_on_cue(qt, ct)
     if rule == SHARE_MEET_AVERAGE:

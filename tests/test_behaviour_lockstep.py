@@ -15,6 +15,7 @@ import math
 import numpy as np
 import pytest
 
+from kobot.controller.behaviours import algorithms as A
 from kobot.controller.behaviours import layout as L
 from kobot.controller.behaviours.dispatch import behaviour_step
 from kobot.controller.behaviours.params import BehaviourParams
@@ -103,7 +104,8 @@ def run(engine, algo, params, dt_s, events, rand):
     qs = np.array([params.new_q_table() for _ in range(N_ROBOTS)])
     cmds = np.zeros((events.shape[0], N_ROBOTS, L.CMD_SIZE))
     modes = np.zeros((events.shape[0], N_ROBOTS))
-    engine(algo, states, qs, params.to_array(), events, rand, dt_s, cmds, modes)
+    engine(algo, states, qs, params.to_record(compiled=engine is not run_swarm), events, rand,
+           dt_s, cmds, modes)
     return states, qs, cmds, modes
 
 
@@ -115,7 +117,7 @@ def compiled():
 
 
 @pytest.mark.parametrize("scenario", sorted(SCENARIOS))
-@pytest.mark.parametrize("algo", range(len(L.ALGO_NAMES)), ids=L.ALGO_NAMES)
+@pytest.mark.parametrize("algo", range(len(A.ALGO_NAMES)), ids=A.ALGO_NAMES)
 def test_interpreted_and_compiled_behaviours_decide_identically(compiled, algo, scenario):
     params, dt_s = SCENARIOS[scenario]
     events, rand = world_events(seed=100 * algo + len(scenario), n_steps=N_STEPS)
@@ -132,11 +134,11 @@ def test_interpreted_and_compiled_behaviours_decide_identically(compiled, algo, 
     visited = set(np.unique(m_py).astype(int))
     assert {L.MODE_WALK, L.MODE_WAIT, L.MODE_TURN} <= visited
     assert s_py[:, L.STATE_N_WAITS].sum() > 5
-    if algo != L.ALGO_BEECLUST:
+    if algo != A.ALGO_BEECLUST:
         assert L.MODE_GOTO in visited
-    if algo in (L.ALGO_RLA, L.ALGO_SRLA):
+    if algo in (A.ALGO_RLA, A.ALGO_SRLA):
         assert s_py[:, L.STATE_N_UPDATES].sum() > 10
         values = q_py[np.isfinite(q_py)]
         assert (values < 0).any() and (values > 0).any()  # hits and rewarded arrivals
-    if algo == L.ALGO_SRLA:
+    if algo == A.ALGO_SRLA:
         assert c_py[:, :, L.CMD_SHARE].sum() > 5

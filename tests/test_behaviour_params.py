@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from kobot.controller.behaviours import layout as L
-from kobot.controller.behaviours.params import BehaviourParams, add_arguments, from_args
+from kobot.controller.behaviours.param_options import add_arguments, from_args
+from kobot.controller.behaviours.params import BehaviourParams
 
 
 def test_the_simulation_action_set_is_four_lengths_of_the_diagonal_by_eleven_angles():
@@ -38,17 +39,16 @@ def test_the_q_table_has_a_row_per_landmark_plus_no_landmark_and_starts_unvisite
     assert q.shape == (7, 44) and np.isnan(q).all()
 
 
-def test_the_params_array_carries_every_field_where_layout_says():
+def test_the_params_record_carries_every_field_by_name():
     p = BehaviourParams.for_robot(w_max_s=60.0, epsilon_schedule="decay", epsilon_start=0.8)
-    a = p.to_array()
-    assert a.size == L.PARAM_HEADER_SIZE + 2 * p.n_actions
-    assert a[L.PARAM_W_MAX_S] == 60.0
-    assert a[L.PARAM_EPS_SCHEDULE] == L.EPS_DECAY and a[L.PARAM_EPS0] == 0.8
-    assert a[L.PARAM_WAIT_FORMULA] == L.WAIT_FORMULA_QUADRATIC
-    assert a[L.PARAM_WAIT_CONST] == 25000.0
-    assert a[L.PARAM_N_ACTIONS] == 6
-    assert a[L.PARAM_ACTION_LENGTH_M + 2 * 5] == 1.4
-    assert a[L.PARAM_ACTION_ANGLE_RAD + 2 * 5] == pytest.approx(math.radians(144))
+    r = p.to_record()
+    assert r.w_max_s == 60.0
+    assert r.eps_schedule == L.EPS_DECAY and r.eps0 == 0.8
+    assert r.wait_formula == L.WAIT_FORMULA_QUADRATIC
+    assert r.wait_const == 25000.0
+    assert r.n_actions == 6
+    assert r.action_length_m[5] == 1.4
+    assert r.action_angle_rad[5] == pytest.approx(math.radians(144))
 
 
 @pytest.mark.parametrize(
@@ -94,7 +94,7 @@ def test_every_number_field_has_physical_bounds_and_robot_facts_come_from_robot_
     from kobot.protocol.generated.robot import AXLE_M, TRACK_SPEED_MAX_M_S
 
     numbers = [f.name for f in dataclasses.fields(BehaviourParams)
-               if f.name not in bp._CHOICES]
+               if f.name not in bp.CHOICES]
     assert sorted(set(numbers) - set(bp.BOUNDS)) == []
     assert bp.ROBOT_BOUNDS["u_max_m_s"][1] == TRACK_SPEED_MAX_M_S
     assert bp.ROBOT_BOUNDS["omega_max_rad_s"][1] == 2 * TRACK_SPEED_MAX_M_S / AXLE_M

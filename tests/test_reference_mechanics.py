@@ -15,7 +15,8 @@ from kobot.controller.behaviours.encounter import wait_time_s
 from kobot.controller.behaviours.params import BehaviourParams
 from kobot.controller.behaviours.qtable import average_q, update_q
 from kobot.controller.behaviours.state import new_command, new_observation, new_state
-from kobot.sim.engine import SimSetup, share_at_meetings, share_on_cue, simulate
+from kobot.sim.engine import SimSetup, simulate
+from kobot.sim.exchange import share_at_meetings, share_on_cue
 from kobot.sim.profiles import load_profile
 from kobot.world import engine as W
 from kobot.world.config import WorldConfig
@@ -168,7 +169,7 @@ def test_the_cue_centre_at_three_quarters_of_the_long_side():
 # -------------------------------------------------------------------------- behaviour mechanics
 def test_a_robot_blocked_on_the_cue_waits_as_after_a_meeting_and_off_the_cue_leaves_at_once():
     p = reference_params()
-    params = p.to_array()
+    params = p.to_record()
     state, cmd, q = new_state(), new_command(), np.zeros((1, 1))
     behaviour_step(algo_code("beeclust"), state, q, params, observe(floor=200.0, blocked=True),
                    draws(), cmd)
@@ -181,7 +182,7 @@ def test_a_robot_blocked_on_the_cue_waits_as_after_a_meeting_and_off_the_cue_lea
                    draws(), cmd)
     assert int(state[L.STATE_MODE]) == L.MODE_WALK and cmd[L.CMD_V_M_S] == p.u_max_m_s
     # and without the rule a blocked robot does not wait
-    params = reference_params(wait_when_blocked=0.0).to_array()
+    params = reference_params(wait_when_blocked=0.0).to_record()
     state, cmd = new_state(), new_command()
     behaviour_step(algo_code("beeclust"), state, q, params, observe(floor=200.0, blocked=True),
                    draws(), cmd)
@@ -189,7 +190,7 @@ def test_a_robot_blocked_on_the_cue_waits_as_after_a_meeting_and_off_the_cue_lea
 
 
 def test_after_a_wait_a_robot_turns_away_from_the_robot_in_range_with_the_highest_id():
-    params = reference_params().to_array()
+    params = reference_params().to_record()
     state, cmd, q = new_state(), new_command(), np.zeros((1, 1))
     state[L.STATE_MODE] = L.MODE_WAIT
     state[L.STATE_WAIT_UNTIL_S] = 5.0
@@ -205,7 +206,7 @@ def test_after_a_wait_a_robot_turns_away_from_the_robot_in_range_with_the_highes
 
 def test_an_action_ends_with_r_minus_1_when_the_world_turns_the_robot_away_from_a_wall():
     p = reference_params()
-    params = p.to_array()
+    params = p.to_record()
     state, cmd = new_state(), new_command()
     q = p.new_q_table()
     state[L.STATE_MODE] = L.MODE_GOTO
@@ -220,7 +221,7 @@ def test_an_action_ends_with_r_minus_1_when_the_world_turns_the_robot_away_from_
 
 def test_an_action_aimed_once_is_driven_straight_and_survives_a_forced_wait():
     p = reference_params()
-    params = p.to_array()
+    params = p.to_record()
     state, cmd = new_state(), new_command()
     q = p.new_q_table()
     state[L.STATE_MODE] = L.MODE_GOTO
@@ -239,7 +240,7 @@ def test_an_action_aimed_once_is_driven_straight_and_survives_a_forced_wait():
 
 def test_vdbe_lowers_a_states_epsilon_by_its_value_difference():
     p = reference_params()
-    params = p.to_array()
+    params = p.to_record()
     state = new_state()
     q = p.new_q_table()
     update_q(q, 3, 7, 200.0, params, state)
@@ -268,7 +269,7 @@ def test_a_pair_that_meets_averages_its_tables_to_three_decimals():
     cmd = np.zeros((2, L.CMD_SIZE))
     cmd[:, L.CMD_SHARE] = 1.0
     cmd[0, L.CMD_PARTNER_ID], cmd[1, L.CMD_PARTNER_ID] = 1, 0
-    params = BehaviourParams().to_array()
+    params = BehaviourParams().to_record()
     st = np.stack([new_state(), new_state()])
     assert share_at_meetings(params, q, cmd, st) == 1
     assert list(q[0, 0]) == list(q[1, 0]) == [1.5, 0.25]
@@ -325,8 +326,8 @@ def _meet_off_cue(params, partner_id=2):
 
 
 def test_with_pair_flags_a_robot_that_just_turned_from_one_robot_meets_a_third_on_the_next_step():
-    params = reference_params().to_array()
-    assert params[L.PARAM_ENCOUNTER_PAIR_FLAGS] == 1.0  # on in thesis-code
+    params = reference_params().to_record()
+    assert params.encounter_pair_flags == 1.0  # on in thesis-code
     state, q = _meet_off_cue(params)
     cmd = new_command()
     # next step: the robot it met (2) is still ahead, a third one (5) to its left
@@ -348,7 +349,7 @@ def test_with_pair_flags_a_robot_that_just_turned_from_one_robot_meets_a_third_o
 
 
 def test_without_pair_flags_a_robot_meets_nobody_on_the_step_after_a_meeting():
-    params = reference_params(encounter_pair_flags=0.0).to_array()
+    params = reference_params(encounter_pair_flags=0.0).to_record()
     state, q = _meet_off_cue(params)
     cmd = new_command()
     behaviour_step(algo_code("beeclust"), state, q, params,
@@ -361,7 +362,7 @@ def test_a_pair_that_waited_together_meets_again_after_the_wait_when_it_ended_an
         wait_steps, partner_met_next):
     """In the simulator a pair waiting together re-meets every second step, so whether its flag is
     set when the wait ends (and the partner is not met on the next step) is the wait's parity."""
-    params = reference_params().to_array()
+    params = reference_params().to_record()
     state, cmd, q = new_state(), new_command(), np.zeros((1, 1))
     t0 = 10.0
     behaviour_step(algo_code("beeclust"), state, q, params,

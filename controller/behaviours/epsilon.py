@@ -25,12 +25,6 @@ from .layout import (
     EPS_COUNT_UPDATES,
     EPS_DECAY,
     EPS_VDBE,
-    PARAM_EPS0,
-    PARAM_EPS_DECAY,
-    PARAM_EPS_MIN,
-    PARAM_EPS_PERIOD,
-    PARAM_EPS_SCHEDULE,
-    PARAM_EPSILON_COUNTS,
     STATE_EPS_SHARED,
     STATE_EPS_SHARED_AT,
     STATE_LM_CHANGES,
@@ -43,16 +37,16 @@ from .params import EPS_SCHEDULE_NAMES  # noqa: F401  (the schedules' names, re-
 @jitable
 def epsilon_at(params, nu):
     """Exploration probability for the nu-th landmark change (nu = 0, 1, ...)."""
-    schedule = int(params[PARAM_EPS_SCHEDULE])
+    schedule = int(params.eps_schedule)
     if schedule == EPS_CONSTANT:
-        eps = params[PARAM_EPS0]
+        eps = params.eps0
     elif schedule == EPS_DECAY:
-        eps = params[PARAM_EPS0] * params[PARAM_EPS_DECAY] ** nu
+        eps = params.eps0 * params.eps_decay ** nu
     else:
         # Cyclic: starts fully exploring, becomes greedy at nu = p/2 and explores again at nu = p,
         # so a swarm keeps re-checking its table when the world (or its neighbours) change.
-        eps = 0.5 * (1.0 + math.cos(2.0 * math.pi * nu / params[PARAM_EPS_PERIOD]))
-    floor = params[PARAM_EPS_MIN]
+        eps = 0.5 * (1.0 + math.cos(2.0 * math.pi * nu / params.eps_period))
+    floor = params.eps_min
     eps = max(eps, floor)
     eps = min(eps, 1.0)
     return eps
@@ -61,7 +55,7 @@ def epsilon_at(params, nu):
 @jitable
 def schedule_count(params, state):
     """nu of the cyclic / decay schedules: actions started, or Q updates (epsilon_counts)."""
-    if int(params[PARAM_EPSILON_COUNTS]) == EPS_COUNT_UPDATES:
+    if int(params.epsilon_counts) == EPS_COUNT_UPDATES:
         return state[STATE_N_UPDATES]
     return state[STATE_LM_CHANGES]
 
@@ -71,21 +65,21 @@ def epsilon_for(params, state, row):
     """Exploration probability of a choice in Q-table row `row`: VDBE's epsilon of that state,
     else the schedule at nu (actions started, or Q updates with epsilon_counts = "updates"), or
     the smaller epsilon taken at a meeting (meet-average) while nu has not moved on since."""
-    if int(params[PARAM_EPS_SCHEDULE]) == EPS_VDBE:
-        eps = max(state[STATE_VDBE_EPS + row], params[PARAM_EPS_MIN])
+    if int(params.eps_schedule) == EPS_VDBE:
+        eps = max(state[STATE_VDBE_EPS + row], params.eps_min)
         return min(eps, 1.0)
     nu = schedule_count(params, state)
     shared = state[STATE_EPS_SHARED]
     if math.isnan(shared):
         return epsilon_at(params, nu)
     steps = nu - state[STATE_EPS_SHARED_AT]
-    if int(params[PARAM_EPS_SCHEDULE]) == EPS_DECAY:
-        eps = shared * params[PARAM_EPS_DECAY] ** steps
+    if int(params.eps_schedule) == EPS_DECAY:
+        eps = shared * params.eps_decay ** steps
     elif steps == 0.0:
         eps = shared
     else:
         return epsilon_at(params, nu)
-    eps = max(eps, params[PARAM_EPS_MIN])
+    eps = max(eps, params.eps_min)
     return min(eps, 1.0)
 
 
@@ -93,7 +87,7 @@ def epsilon_for(params, state, row):
 def keep_smaller_epsilon(params, state_a, state_b):
     """meet-average: two robots that averaged their tables both keep the smaller epsilon
     (03d9b2e HEADER.py:618-620); VDBE's per-state epsilons are not touched (H:840-841)."""
-    if int(params[PARAM_EPS_SCHEDULE]) == EPS_VDBE:
+    if int(params.eps_schedule) == EPS_VDBE:
         return
     eps = min(epsilon_for(params, state_a, 0), epsilon_for(params, state_b, 0))
     state_a[STATE_EPS_SHARED] = eps

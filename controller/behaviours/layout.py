@@ -8,8 +8,6 @@ int so numba folds it into a constant. The table is pinned by docs/design/contra
 
 from __future__ import annotations
 
-from . import algorithms as _algorithms
-from . import params as _params
 from .params import (  # noqa: F401  (re-exported: the step functions read them from here)
     EPS_CONSTANT,
     EPS_COUNT_UPDATES,
@@ -77,13 +75,6 @@ RAND_ANGLE = 2  # turn angle after an encounter, or of a spontaneous random-walk
 RAND_PER_STEP = 3
 
 # ---------------------------------------------------------------------------------------------
-# Algorithm codes for behaviour_step(): ALGO_<NAME> = its code in the registry (algorithms.py).
-globals().update({"ALGO_" + a.name.upper(): a.code for a in _algorithms.ALGORITHMS})
-ALGO_NAMES = _algorithms.ALGO_NAMES
-#: ALGO_SHARES[code]: the algorithm exchanges Q-tables with the robot it waits with (SRLA)
-ALGO_SHARES = tuple(a.shares for a in _algorithms.ALGORITHMS)
-
-# ---------------------------------------------------------------------------------------------
 # Per-robot behaviour state.
 MODE_WALK = 0  # forward at u_max with obstacle avoidance (random walk)
 MODE_WAIT = 1  # stopped on the cue after meeting a robot
@@ -136,11 +127,7 @@ STATE_EPS_SHARED_AT = STATE_EPS_SHARED + 1
 STATE_SIZE = STATE_EPS_SHARED_AT + 1
 
 # ---------------------------------------------------------------------------------------------
-# Parameter array (built by kobot.controller.behaviours.params.BehaviourParams.to_array()). The
-# indices are derived from BehaviourParams' fields (see kobot.controller.packing): a new number
-# field `foo_s` is packed at PARAM_ + FOO_S with no edit here. Each field's comment in params.py says
-# what it means; the choice codes (WAIT_FORMULA_*, EPS_*, Q_FIRST_*) are defined there too.
-PARAM_ACTION_ANGLE_RAD = _params.PARAM_ACTION_ANGLE_RAD
-PARAM_ACTION_LENGTH_M = _params.PARAM_ACTION_LENGTH_M
-PARAM_HEADER_SIZE = _params.PARAM_HEADER_SIZE
-globals().update(_params.PARAM_INDICES)
+# Parameters: a typed record (a numpy record, its dtype record_dtype() in params.py), built by
+# BehaviourParams.to_record(); a step reads ``params.w_max_s``. A new number field `foo_s` of
+# BehaviourParams is the record's field ``foo_s`` with no edit here. The choice codes
+# (WAIT_FORMULA_*, EPS_*, Q_FIRST_*, SHARE_*) are defined in params.py and re-exported above.
