@@ -23,8 +23,9 @@ from kobot.controller.runlog import kobot_version
 
 def _emulated_config(args) -> None:
     """`kobot run --emulate --config F`: F's files.state places the emulated robots' learning
-    state (beside it: robot-N-state.json) and its persistence.save_every_updates their saves,
-    unless --state-dir / --save-every say otherwise; said in one line. UsageError for a bad F."""
+    state (beside it: robot-N-state.json), its persistence.save_every_updates their saves and
+    its swarm.sharing how SRLA's tables travel, unless --state-dir / --save-every / --sharing
+    say otherwise; said in one line. UsageError for a bad F."""
     from kobot.controller.config import ConfigError, load_config
 
     if args.config is None:
@@ -41,6 +42,8 @@ def _emulated_config(args) -> None:
                  "files.state of %s", args.state_dir, args.config)
     if args.save_every is None:
         args.save_every = cfg.save_every_updates
+    if getattr(args, "sharing", None) is None:
+        args.sharing = cfg.sharing          # swarm.sharing, as on a robot (--sharing overrides)
 
 
 def _emulated_inputs(args, duration_s: float):

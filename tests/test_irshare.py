@@ -219,6 +219,24 @@ def test_an_emulated_ir_run_reports_the_links_counters_per_robot(capsys):
         assert {"ir_tables_sent", "ir_tables_received", "ir_frames_failed"} <= set(r)
 
 
+def test_an_emulated_run_takes_the_sharing_from_the_config_as_a_robot_does(tmp_path, capsys):
+    """`kobot run --emulate --config F` with swarm.sharing = "ir" in F and no --sharing shares
+    over IR (it once ran Wi-Fi silently: the config's choice was ignored under --emulate)."""
+    import json
+
+    from kobot.cli import main as cli
+
+    cfg = tmp_path / "robot.toml"
+    cfg.write_text(f'robot_id = 1\n[swarm]\nkey_hex = "{KEY.hex()}"\nsharing = "ir"\n')
+    rc = cli.main(["run", "--emulate", "--robots", "2", "--algo", "srla", "--duration", "20",
+                   "--seed", "1", "--config", str(cfg), "--state-dir", str(tmp_path / "state"),
+                   "--json"])
+    assert rc == 0
+    out = json.loads(capsys.readouterr().out)
+    for r in out["per_robot"]:
+        assert {"ir_tables_sent", "ir_tables_received", "ir_frames_failed"} <= set(r)
+
+
 def test_two_emulated_robots_that_meet_on_the_cue_swap_tables_over_their_rnb_boards(tmp_path):
     """The full stack (issue 26): controllers, the generated client, the RnB firmware cores with
     their IR framing, and the emulator's link between the boards, in virtual time."""
