@@ -266,14 +266,15 @@ class IrTableLink:
         self._count_board_errors()
 
     def _count_board_errors(self) -> None:
-        """Add the board's broken-frame counters (1 byte each, wrapping) since the last look."""
+        """Add the board's broken-frame counters since the last look (u16 each, saturating on
+        the board at 0xFFFF: a counter never goes back, one that stopped at its top adds 0)."""
         try:
             d = self.rnb.read_diagnostics()
         except Exception:  # noqa: BLE001 - a failed read costs a count, never the loop
             return
         now = (int(d.err_ir_crc), int(d.err_ir_collision))
         if self._board_errors is not None:
-            self.stats.ir_frames_failed += sum((a - b) % 256 for a, b in zip(now, self._board_errors))
+            self.stats.ir_frames_failed += sum(max(0, a - b) for a, b in zip(now, self._board_errors))
         self._board_errors = now
 
 

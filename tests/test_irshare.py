@@ -39,7 +39,7 @@ class Board:
         return rnb_map.Telemetry(status=int(rnb_map.Status.IR_TX_BUSY) if busy else 0)
 
     def read_diagnostics(self):
-        return rnb_map.Diagnostics(err_ir_crc=self.err_ir_crc % 256)
+        return rnb_map.Diagnostics(err_ir_crc=min(self.err_ir_crc, 0xFFFF))  # u16, saturating as on the board
 
     def read_ir_inbox(self):
         if not self.inbox:
@@ -273,3 +273,23 @@ def test_two_emulated_robots_that_meet_on_the_cue_swap_tables_over_their_rnb_boa
         theirs = [s for s in starts[other] if s <= t]
         began = min([began] + theirs[-1:])
         assert t - began >= shortest
+
+
+def test_the_boards_broken_frame_counters_are_counted_whole_past_one_byte_and_stop_at_their_top():
+    """err_ir_crc and err_ir_collision are u16 on the board and saturate: 300 broken frames
+    between two looks are 300 (not 300 mod 256), and a counter at 0xFFFF adds nothing more."""
+
+    class Board:
+        crc = collision = 0
+
+        def read_diagnostics(self):
+            return rnb_map.Diagnostics(err_ir_crc=self.crc, err_ir_collision=self.collision)
+
+    board = Board()
+    link = IrTableLink(board, 1, KEY, (7, 6))
+    link.close()                               # the baseline
+    board.crc, board.collision = 300, 0xFFFF
+    link.close()
+    assert link.stats.ir_frames_failed == 300 + 0xFFFF
+    link.close()                               # nothing new; the saturated counter stays
+    assert link.stats.ir_frames_failed == 300 + 0xFFFF
