@@ -310,6 +310,7 @@ def _report(controller, link, args) -> None:
              s.board_resets, s.reconnects)
     summary = {"robot_id": controller.robot_id, "algo": args.algo, **s.summary()}
     if link is not None and hasattr(link, "ir_summary"):
+        link.close()        # an exchange still open is counted, and the board's last errors
         summary.update(link.ir_summary())
         log.info("IR link: %s", link.ir_summary())
     elif link is not None:

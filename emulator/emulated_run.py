@@ -408,6 +408,7 @@ def _shut_down(controllers, result) -> None:
 def _link_stats(link) -> dict:
     """A robot's link counters: the IR link's (ir_tables_sent, ...) or the UDP link's."""
     if isinstance(link, IrTableLink):
+        link.close()        # an exchange still open is counted, and the board's last errors
         return {"udp": {}, **link.ir_summary()}
     return {"udp": link.stats.as_dict() if link is not None else {}}
 
