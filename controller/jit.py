@@ -14,7 +14,12 @@ import importlib.util
 
 # numba is in the `sim` extra, not on a robot. It is imported only when something is compiled
 # (compile_njit): importing a behaviour module, e.g. for `kobot --help` or on the Pi, stays light.
-HAVE_NUMBA = importlib.util.find_spec("numba") is not None
+# A finder may also refuse numba by raising ImportError (an import guard, a broken install):
+# that is "no numba" too, never a failed import of the behaviour.
+try:
+    HAVE_NUMBA = importlib.util.find_spec("numba") is not None
+except ImportError:
+    HAVE_NUMBA = False
 
 #: functions marked before numba was loaded, with their register_jitable options
 _PENDING: list = []
