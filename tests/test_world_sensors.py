@@ -205,6 +205,16 @@ def test_the_nearest_of_several_visible_landmarks_is_reported():
     assert rec[W.S_LM_INDEX] == 1 and rec[W.S_LM_ARUCO_ID] == 8
 
 
+def test_a_landmark_standing_inside_the_arena_is_seen_from_far_off_every_wall():
+    # the camera skips its search for a robot far from every wall only as far as the landmarks
+    # allow: this one stands 1.25 m inside, the robot 0.2 m from it and 1.05 m from any wall
+    lms = (Landmark(0.0, 2.5, 0.0, 1), Landmark(1.25, 2.5, 0.0, 2))
+    cfg = WorldConfig(landmarks=lms)
+    rec = sensed(cfg, [(1.45, 2.5, math.pi)])[0]
+    assert rec[W.S_LM_INDEX] == 1 and rec[W.S_LM_DIST_M] == pytest.approx(0.2)
+    assert sensed(cfg, [(1.65, 2.5, math.pi)])[0, W.S_LM_INDEX] == -1  # 0.4 m: out of range
+
+
 def test_camera_noise_is_bounded_by_its_amplitudes():
     cfg = WorldConfig(camera_distance_noise_m=0.02, camera_bearing_noise_rad=0.05)
     noise = W.quiet_noise(1, 1)

@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from kobot.controller.geometry import wrap_angle_rad
 from kobot.controller.jit import hot_jitable, jitable
 from kobot.world.config import (
@@ -117,8 +119,12 @@ def near_count(xs, ys, i, reach2):
     yi = ys[i]
     count = 0
     for j in range(i + 1, xs.shape[0]):
-        dx = xs[j] - xi
-        dy = ys[j] - yi
+        # an unsigned index: compiled code then skips the negative-index wrap-around, which
+        # turns the four-at-a-time loads into element-by-element ones (measured: about half
+        # the time of this count for 20 robots)
+        u = np.uint64(j)
+        dx = xs[u] - xi
+        dy = ys[u] - yi
         count += not (dx * dx + dy * dy > reach2)
     return count
 
@@ -204,6 +210,21 @@ def _camera_pick(params, x, y, th, cam_r2, half_fov, cos_max_inc):
     return best, best_d2, best_b
 
 
+@hot_jitable
+def landmark_wall_depth_m(params, w, h):
+    """How deep inside the arena the landmark farthest from every wall sits (0 when all are on
+    or beyond the walls, as by default): a robot whose centre is farther than camera range plus
+    this from every wall sees no landmark (for a landmark whose nearest wall is e, the distance
+    to it is at least the robot's distance to e minus the landmark's)."""
+    depth = 0.0
+    for k in range(int(params[P_N_LANDMARKS])):
+        base = P_LM_BASE + LM_STRIDE * k
+        lx = params[base + LM_X_M]
+        ly = params[base + LM_Y_M]
+        depth = max(depth, min(min(lx, w - lx), min(ly, h - ly)))
+    return depth
+
+
 @jitable
 def sense_own(params, wt, nt, st):
     """Everything but the robot-robot readings: floor, walls, camera, then noise and range
@@ -220,6 +241,9 @@ def sense_own(params, wt, nt, st):
     cos_max_inc = math.cos(params[P_CAM_MAX_INCIDENCE_RAD])
     cam_dist_noise = params[P_CAM_DIST_NOISE_M]
     cam_bearing_noise = params[P_CAM_BEARING_NOISE_RAD]
+    # beyond this from every wall no landmark is within camera range (the margin is far beyond
+    # the rounding of the squared distances the camera compares)
+    cam_clear_m = (params[P_CAM_RANGE_M] + landmark_wall_depth_m(params, w, h)) * (1.0 + 1e-9) + 1e-12
     for i in range(n):
         x = wt[W_X, i]
         y = wt[W_Y, i]
@@ -235,7 +259,10 @@ def sense_own(params, wt, nt, st):
             _wall_into_sectors(st, i, y, -0.5 * PI - th, r, reach)
         if h - y - r <= reach:
             _wall_into_sectors(st, i, h - y, 0.5 * PI - th, r, reach)
-        best, best_d2, best_b = _camera_pick(params, x, y, th, cam_r2, half_fov, cos_max_inc)
+        if min(min(x, w - x), min(y, h - y)) > cam_clear_m:
+            best, best_d2, best_b = -1, math.inf, 0.0  # no landmark in range: spare the search
+        else:
+            best, best_d2, best_b = _camera_pick(params, x, y, th, cam_r2, half_fov, cos_max_inc)
         if best < 0:
             st[i, S_LM_INDEX] = -1.0
             st[i, S_LM_ARUCO_ID] = -1.0
