@@ -101,3 +101,51 @@ def test_a_cold_cache_is_known_before_the_first_call_so_a_user_can_be_told(tmp_p
     (tmp_path / "dep.py").write_text(
         "from kobot.controller.jit import jitable\n\n@jitable\ndef weight(i):\n    return 2\n")
     assert _cached_before_and_after(tmp_path, cache) == "False True"  # an edit: compiled again
+
+
+def _run_editing_first(tmp_path, cache, edit: str, new_text: str):
+    """A run that imports the loop, then sees ``edit`` (a file name) rewritten on disk before it
+    compiles (a user editing the source while a run is going), then compiles and calls it."""
+    code = textwrap.dedent(f"""
+        import sys
+        sys.path.insert(0, {str(tmp_path)!r})
+        import dep, loop
+        from pathlib import Path
+        Path({str(tmp_path / edit)!r}).write_text({new_text!r})
+        from kobot.world.jit import compile_with_dependencies
+        print(compile_with_dependencies(loop.total, [dep])(3))
+    """)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env={"KOBOT_JIT_CACHE_DIR": str(cache), "PATH": "/usr/bin:/bin"},
+                         check=True)
+    return out.stdout.strip()
+
+
+DEP_1 = "from kobot.controller.jit import jitable\n\n@jitable\ndef weight(i):\n    return 1\n"
+DEP_10 = DEP_1.replace("return 1", "return 10")
+LOOP = ("from dep import weight\n\ndef total(n):\n    s = 0\n"
+        "    for i in range(n):\n        s += weight(i)\n    return s\n")
+
+
+def test_a_helper_edited_while_a_run_compiles_never_poisons_the_cache(tmp_path):
+    """The run computes with the code it imported; the cache files that code under what was
+    compiled, so the next run, which imports the edited file, compiles the new code."""
+    cache = tmp_path / "cache"
+    (tmp_path / "dep.py").write_text(DEP_1)
+    (tmp_path / "loop.py").write_text(LOOP)
+    assert _run_editing_first(tmp_path, cache, "dep.py", DEP_10) == "3"   # the imported code
+    assert _run(tmp_path, cache) == "30"                                  # the edited one
+    (tmp_path / "dep.py").write_text(DEP_1)
+    assert _run(tmp_path, cache) == "3"     # back to the first code: its cached compilation
+
+
+def test_a_loop_edited_while_a_run_compiles_is_cached_as_the_code_that_ran(tmp_path):
+    cache = tmp_path / "cache"
+    (tmp_path / "dep.py").write_text(DEP_1)
+    (tmp_path / "loop.py").write_text(LOOP)
+    doubled = LOOP.replace("s += weight(i)", "s += 2 * weight(i)")
+    assert _run_editing_first(tmp_path, cache, "loop.py", doubled) == "3"
+    assert _run(tmp_path, cache) == "6"                      # the edited loop, compiled afresh
+    (tmp_path / "loop.py").write_text(LOOP)
+    assert _run(tmp_path, cache) == "3"
+    assert len(list(cache.glob("_kobot_jit_total_*.py"))) == 2
