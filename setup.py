@@ -87,6 +87,8 @@ def _board_sources():
 
 
 BUILD_BOARDS = os.environ.get("KOBOT_BUILD_BOARDS", "auto").strip().lower() or "auto"
+# as kobot.emulator.native.FAST_CFLAGS (setup.py cannot import the package it installs)
+FAST_CFLAGS = ["-flto", "-fno-semantic-interposition"]
 if BUILD_BOARDS not in ("auto", "0", "1"):
     sys.exit(f"KOBOT_BUILD_BOARDS={os.environ['KOBOT_BUILD_BOARDS']!r}: use 0 (leave the emulated "
              f"boards out: a pure wheel), 1 (build them or fail) or auto (the default)")
@@ -103,6 +105,16 @@ class OptionalBuildExt(build_ext):
             self._skip(exc)
 
     def build_extension(self, ext):
+        # first with kobot.emulator.native's FAST_CFLAGS (link-time inlining across the cores'
+        # files, direct calls), then without them for a toolchain that lacks LTO
+        plain = list(ext.extra_compile_args), list(ext.extra_link_args)
+        try:
+            ext.extra_compile_args = plain[0] + FAST_CFLAGS
+            ext.extra_link_args = plain[1] + FAST_CFLAGS
+            super().build_extension(ext)
+            return
+        except Exception:  # noqa: BLE001 - retried with the plain flags below
+            ext.extra_compile_args, ext.extra_link_args = plain
         try:
             super().build_extension(ext)
         except Exception as exc:  # noqa: BLE001 - the compiler failed, whatever it raised

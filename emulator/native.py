@@ -39,6 +39,12 @@ PACKAGE_DIR = Path(__file__).resolve().parent
 ROOT = PACKAGE_DIR.parent
 SOURCES_FILE = PACKAGE_DIR / "native" / "sources.txt"
 CFLAGS = ["-std=c11", "-O2", "-fPIC", "-shared"]
+#: Tried first: the cores' many small functions across files (the RnB's decoders, the ToF
+#: driver's bus calls) inlined and called directly rather than through the PLT, which a shared
+#: library's default (every global function interposable) forbids. No floating-point or other
+#: semantics change (ISO C, no fast-math): the same results, a tick about a quarter faster.
+#: A toolchain without link-time optimisation builds with CFLAGS alone.
+FAST_CFLAGS = ["-flto", "-fno-semantic-interposition"]
 
 
 class BoardsUnavailable(RuntimeError):
@@ -70,7 +76,7 @@ def _checkout_sources() -> tuple[list[Path], list[Path]] | None:
 
 def _digest(sources: list[Path], includes: list[Path], cc: list[str]) -> str:
     h = hashlib.sha256()
-    h.update(" ".join(cc + CFLAGS).encode())
+    h.update(" ".join(cc + CFLAGS + FAST_CFLAGS).encode())
     files = list(sources) + sorted({f for d in includes for f in d.glob("*.h")})
     for f in files:
         h.update(str(f.relative_to(ROOT)).encode())
@@ -113,8 +119,11 @@ def build_from_checkout(sources: list[Path], includes: list[Path]) -> Path:
         out_dir.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(suffix=".so", dir=out_dir)
     os.close(fd)
-    cmd = [*cc, *CFLAGS, *(f"-I{d}" for d in includes), *map(str, sources), "-lm", "-o", tmp]
-    proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    for flags in (CFLAGS + FAST_CFLAGS, CFLAGS):
+        cmd = [*cc, *flags, *(f"-I{d}" for d in includes), *map(str, sources), "-lm", "-o", tmp]
+        proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+        if proc.returncode == 0:
+            break
     if proc.returncode != 0:
         os.unlink(tmp)
         raise BoardsUnavailable(f"building the emulated boards failed ({' '.join(cc)}):\n"
