@@ -236,6 +236,7 @@ class RobotController(BoardHealth, LearningKeeper):
         self.state = new_state()
         self.q = params.new_q_table() if uses_q_table(self.code) else np.full((1, 1), np.nan)
         self.obs = np.zeros(OBS_SIZE)
+        self._rnb_seen: tuple | None = None  # the RnB rows last written into obs (_fill_rnb)
         self.cmd = np.zeros(CMD_SIZE)
         self.stats = LoopStats()
         self._last_counts: tuple[int, int] | None = None
@@ -421,7 +422,13 @@ class RobotController(BoardHealth, LearningKeeper):
         self._last_counts = counts
 
     def _fill_rnb(self, tel) -> None:
-        # the eight sectors' three rows, each one slice of the observation
+        # the eight sectors' three rows, each one slice of the observation (written only here,
+        # so when the board reports what it reported last cycle, as it mostly does with nothing
+        # in view, the slices already hold it)
+        seen = (tel.sector_class, tel.range_m, tel.robot_id_seen)
+        if seen == self._rnb_seen:
+            return
+        self._rnb_seen = seen
         classes = [_RNB_CLASS.get(int(c), RNB_CLASS_NONE) for c in tel.sector_class]
         obs = self.obs
         obs[OBS_RNB_CLASS:OBS_RNB_CLASS + N_RNB_SECTORS] = classes
