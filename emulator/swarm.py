@@ -137,11 +137,15 @@ class EmulatedSwarm:
         self._noisy = self.config.has_noise
         if engine == "auto":
             engine = "numba" if HAVE_NUMBA else "python"
+        # the world is sensed once on its own, here (then every tick with the step): the
+        # interpreted twin of the compiled function (bit-identical, the engines' lock-step tests)
+        # takes under a millisecond for it, where compiling it costs a cold start ~7 s of CPU
+        # and loading it from the cache a warm start ~0.05 s
+        self._sense_world = W.sense_world
         if engine == "numba":
-            c = W.compiled()
-            self._step_and_sense, self._sense_world = c.step_and_sense_world, c.sense_world
+            self._step_and_sense = W.compiled().step_and_sense_world
         else:
-            self._step_and_sense, self._sense_world = W.step_and_sense_world, W.sense_world
+            self._step_and_sense = W.step_and_sense_world
         self.faults_config = faults or FaultConfig()
         ids = robot_ids if robot_ids is not None else list(range(1, n_robots + 1))
         if len(ids) != n_robots or len(set(ids)) != n_robots:
@@ -265,8 +269,7 @@ _COMPILED_INPUTS = None
 def compiled_functions() -> list:
     """The numba-compiled functions an emulated swarm calls (not compiled until first called);
     with :func:`kobot.world.jit.is_cached`, whether a first run will compile them."""
-    c = W.compiled()
-    return [c.step_and_sense_world, c.sense_world, _compiled_inputs()]
+    return [W.compiled().step_and_sense_world, _compiled_inputs()]
 
 
 def _compiled_inputs():
