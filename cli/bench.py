@@ -119,7 +119,8 @@ def bench_controller(cycles: int = 2000, algo: str = "srla", seed: int = 0) -> d
     from kobot.controller.behaviours.params import BehaviourParams
     from kobot.controller.comms import QTableLink
     from kobot.controller.robot import RobotController
-    from kobot.controller.supervision import ControllerSupervision, SupervisionAgent
+    from kobot.controller.supervised_controller import ControllerSupervision
+    from kobot.controller.supervision import SupervisionAgent
     from kobot.emulator.emulated_run import LOOPBACK, EmulatedCamera
     from kobot.emulator.swarm import EmulatedSwarm, emulator_world_config
     from kobot.protocol.client import LlcClient, RnbClient
@@ -210,7 +211,8 @@ def bench_supervision(n_robots: int = 20, rounds: int = 10) -> dict:
 
     from kobot.cli.supervisor import Supervisor
     from kobot.controller.behaviours.params import BehaviourParams
-    from kobot.controller.supervision import SupervisionAgent, changed_params
+    from kobot.controller.supervised_controller import changed_params
+    from kobot.controller.supervision import SupervisionAgent
 
     if n_robots < 1 or rounds < 1:
         raise ValueError("--robots and --rounds must be >= 1")

@@ -83,7 +83,7 @@ def _start_flood(port, pps, seconds, sources, prefix=b"", length=0):
 def bench_qtable(pps: float, seconds: float, sources: int) -> dict:
     import numpy as np
 
-    from kobot.controller import comms
+    from kobot.controller import comms, qtable_wire
 
     if hasattr(comms.QTableLink, "drain_ready"):
         from kobot.controller.ratelimit import drain_while_waiting
@@ -94,9 +94,9 @@ def bench_qtable(pps: float, seconds: float, sources: int) -> dict:
     key = os.urandom(32)
     rx = comms.QTableLink(2, key, port=0, bind_address="127.0.0.1", expected_shape=(7, 6))
     tx = comms.QTableLink(1, key, port=0, bind_address="127.0.0.1", destinations=[rx.address])
-    length = comms.HEADER_BYTES + 8 * 42 + comms.MAC_BYTES
+    length = qtable_wire.HEADER_BYTES + 8 * 42 + qtable_wire.MAC_BYTES
     proc, out = _start_flood(rx.address[1], pps, seconds + 1.0, sources,
-                             comms.MAGIC + bytes([comms.VERSION, 0]), length)
+                             qtable_wire.MAGIC + bytes([qtable_wire.VERSION, 0]), length)
     table = np.full((7, 6), 1.0)
     poll_s, poll_cpu_s, sent = [], [], 0
     try:
@@ -133,7 +133,8 @@ def bench_qtable(pps: float, seconds: float, sources: int) -> dict:
 def bench_supervision(pps: float, seconds: float, sources: int) -> dict:
     from kobot.cli.supervisor import Supervisor
     from kobot.controller.behaviours.params import BehaviourParams
-    from kobot.controller.supervision import SupervisionAgent, changed_params
+    from kobot.controller.supervised_controller import changed_params
+    from kobot.controller.supervision import SupervisionAgent
 
     class Still:
         def __init__(self):

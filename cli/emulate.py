@@ -147,7 +147,7 @@ def _run(args: argparse.Namespace) -> int:
 
     world_status = None
     if args.supervision_config:
-        from kobot.controller.supervision import load_swarm_settings
+        from kobot.cli.supervisor import load_swarm_settings
         from kobot.emulator.world_status import WorldStatusSender
 
         try:

@@ -237,7 +237,7 @@ def _restore_set_params(cfg, params):
     a restart applied again (kobot.controller.param_overrides), said in one line; a file that
     cannot be used is named in one warning and the config's values apply."""
     from kobot.controller import param_overrides
-    from kobot.controller.supervision import changed_params
+    from kobot.controller.supervised_controller import changed_params
 
     path = param_overrides.overrides_path(cfg.state_path)
     try:
@@ -258,7 +258,8 @@ def _restore_set_params(cfg, params):
 def _open_supervision(args, cfg, controller, llc, rnb, *, base_params=None, overrides=None):
     """The robot's end of `kobot swarm` (docs/swarm.md): statuses out, signed commands in."""
     from kobot.controller import param_overrides
-    from kobot.controller.supervision import ControllerSupervision, SupervisionAgent
+    from kobot.controller.supervised_controller import ControllerSupervision
+    from kobot.controller.supervision import SupervisionAgent
 
     identities = {}
     for name, client in (("llc", llc), ("rnb", rnb)):
@@ -285,7 +286,8 @@ def _open_supervision(args, cfg, controller, llc, rnb, *, base_params=None, over
 def _open_link(cfg, shape):
     """The robot's Q-table link, its sequence numbers from the boot counter kept beside the
     learning state (so a robot whose clock went back is not stale to the others)."""
-    from kobot.controller.comms import QTableLink, initial_sequence, next_boot_epoch
+    from kobot.controller.comms import QTableLink
+    from kobot.controller.qtable_wire import initial_sequence, next_boot_epoch
 
     first = None
     if cfg.state_path is not None:

@@ -3,7 +3,7 @@
 A ``Supervisor`` listens on the swarm's supervision port for the robots' status datagrams (the
 robots broadcast them, so it discovers every robot on the network without addresses), keeps the
 latest status of each robot, and sends commands to robots, each to the address its status came
-from, retrying until the robot acknowledges. See kobot.controller.supervision for the format.
+from, retrying until the robot acknowledges. See kobot.controller.supervision_wire for the format.
 
 Freshness and origin: a status is signed, but a genuine status can be recorded and sent again
 later by anyone (a robot that died would look alive). So a status is taken only
@@ -35,7 +35,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from kobot.controller import supervision as sv
+from kobot.controller import supervision_wire as sv
+from kobot.controller.config import check_swarm_key
 
 log = logging.getLogger(__name__)
 
@@ -48,6 +49,47 @@ SEEN_SAVE_S = 5.0         # the seen-file is written at most this often (and at 
 RETRY_S = 0.1             # a command is sent again after this long without its ack ...
 COMMAND_TIMEOUT_S = 3.0   # ... until acknowledged or this long has passed
 STOP_TIMEOUT_S = 10.0     # ... (`stop` is repeated for longer: it must get through)
+
+
+def load_swarm_settings(path: str | Path) -> tuple[bytes, int | None]:
+    """(key, supervision port or None) from a TOML file's [swarm] table; ValueError names the
+    problem."""
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # pragma: no cover - Python 3.10
+        import tomli as tomllib
+
+    from kobot.controller.config import MAX_CONFIG_BYTES
+    from kobot.controller.safefile import read_regular_file
+
+    path = Path(path)
+    try:
+        data = tomllib.loads(read_regular_file(path, MAX_CONFIG_BYTES).decode("utf-8"))
+    except FileNotFoundError:
+        raise ValueError(f"--config {path}: no such file; copy a robot's config here or write a "
+                         "swarm.toml with [swarm] key_hex = \"...\"") from None
+    except OSError as exc:
+        raise ValueError(f"--config {path}: cannot read it ({exc.strerror or exc})") from None
+    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise ValueError(f"--config {path}: cannot read it as TOML ({exc})") from None
+    swarm = data.get("swarm")
+    if not isinstance(swarm, dict) or not isinstance(swarm.get("key_hex"), str):
+        raise ValueError(f"--config {path}: needs a [swarm] table with key_hex, the robots' key")
+    try:
+        key = bytes.fromhex(swarm["key_hex"])
+    except ValueError:
+        raise ValueError(f"--config {path}: swarm.key_hex is not hex") from None
+    try:
+        key = check_swarm_key(key)
+    except ValueError as exc:
+        raise ValueError(f"--config {path}: {exc}") from None
+    if len(set(key)) == 1:   # the robots' config refuses such a key too
+        raise ValueError(f"--config {path}: swarm.key_hex is one repeated byte, not a secret; "
+                         "use the robots' key")
+    port = swarm.get("supervision_port")
+    if port is not None and (not isinstance(port, int) or not 1024 <= port <= 65535):
+        raise ValueError(f"--config {path}: swarm.supervision_port must be 1024..65535")
+    return key, port
 
 
 @dataclass
@@ -92,7 +134,7 @@ class Supervisor:
     def __init__(self, key: bytes, *, port: int, bind_address: str = "",
                  supervisor_id: int | None = None, clock=time.monotonic,
                  seen_path: str | Path | None = None):
-        self._key = sv._check_key(key)
+        self._key = check_swarm_key(key)
         self.supervisor_id = secrets.randbits(16) if supervisor_id is None else supervisor_id
         self.robots: dict[int, RobotView] = {}
         # An emulated swarm's ground truth (arena, cue, every robot's pose), when its emulator

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 from pathlib import Path
@@ -136,8 +137,7 @@ def _seen_path(port: int) -> Path:
 
 
 def _open(args):
-    from kobot.cli.supervisor import Supervisor
-    from kobot.controller.supervision import load_swarm_settings
+    from kobot.cli.supervisor import Supervisor, load_swarm_settings
 
     key, port = load_swarm_settings(args.config)
     port = args.port if args.port is not None else (port or DEFAULT_SUPERVISION_PORT)
@@ -218,9 +218,24 @@ def run_command(args) -> int:
         return rc
 
 
+def parse_param_value(text: str) -> bool | float | int | list | str:
+    """A `kobot swarm set NAME=VALUE` value: a number, true/false, or a comma list of numbers."""
+    t = text.strip()
+    if t.lower() in ("true", "false"):
+        return t.lower() == "true"
+    try:
+        if "," in t:
+            return [float(v) for v in t.split(",") if v.strip()]
+        v = float(t)
+    except ValueError:
+        return t
+    if not math.isfinite(v):
+        raise ValueError(f"{text!r} is not a finite number")
+    return int(v) if v.is_integer() and "." not in t and "e" not in t.lower() else v
+
+
 def run_set(args) -> int:
     from kobot.controller.behaviours.params import BehaviourParams, check_value
-    from kobot.controller.supervision import parse_param_value
 
     if args.reset == bool(args.assignments):
         return _fail("give NAME=VALUE assignments (e.g. w_max_s=60) or --reset, not both"

@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from kobot.controller.supervision import STATUS_VERSION
+from kobot.controller.supervision_wire import STATUS_VERSION
 
 #: what a view shows for a value the robot did not send or that is not a number
 MISSING = "-"

@@ -1,21 +1,9 @@
-"""Supervising a swarm: status datagrams from each robot, authenticated commands to it.
+"""A robot's end of the supervision channel: its status out, a supervisor's commands in.
 
 Every robot that runs `kobot run` sends a status datagram at ``STATUS_PERIOD_S`` (1 Hz) and
-listens for commands from a supervisor (`kobot swarm` on a laptop). Both directions are signed
-with the swarm key (HMAC-SHA256, as the Q-table datagrams), so only a holder of the key can
-see a robot's state as genuine or tell it what to do.
-
-Datagram (all integers little-endian)::
-
-    offset size  field
-    0      4     magic      b"KSV\\x00"
-    4      1     version    1
-    5      1     kind       1 status, 2 command, 3 ack
-    6      2     sender     robot ID (status, ack) or supervisor ID (command)
-    8      8     sequence   uint64, strictly increasing per sender
-    16     2     length     n, bytes of the JSON body
-    18     n     body       UTF-8 JSON object
-    18+n   32    mac        HMAC-SHA256(swarm key, bytes 0 .. 18+n)
+listens for commands from a supervisor (`kobot swarm` on a laptop); the datagrams, signed with
+the swarm key, are kobot.controller.supervision_wire's. What a RobotController shows and obeys
+through this agent is kobot.controller.supervised_controller.
 
 Commands (body ``{"robot": ID, "session": S, "op": OP, "args": {...}}``):
 
@@ -68,14 +56,9 @@ from __future__ import annotations
 
 import base64
 import errno
-import hashlib
-import hmac
-import json
-import math
 import os
 import secrets
 import socket
-import struct
 import time
 from collections import OrderedDict
 from collections.abc import Callable
@@ -85,20 +68,21 @@ from typing import Any, Protocol
 
 from kobot.controller.config import check_swarm_key
 from kobot.controller.ratelimit import RateLimiter, drain_while_waiting
+from kobot.controller.supervision_wire import (
+    FILES,
+    KIND_ACK,
+    KIND_COMMAND,
+    KIND_STATUS,
+    MAX_DATAGRAM_BYTES,
+    OPS,
+    REFUSAL_REASONS,
+    STATUS_VERSION,
+    Refused,
+    decode,
+    encode,
+    precheck,
+)
 
-MAGIC = b"KSV\x00"
-VERSION = 1
-#: the status body's own version (its ``status_version`` field; a status without one is 1):
-#: 2 added ``status_version`` itself, ``run_id`` and ``version`` (the controller's kobot version)
-STATUS_VERSION = 2
-KIND_STATUS = 1
-KIND_COMMAND = 2
-KIND_ACK = 3
-HEADER = struct.Struct("<4sBBHQH")
-HEADER_BYTES = HEADER.size  # 18
-MAC_BYTES = 32
-MAX_DATAGRAM_BYTES = 4096
-MAX_BODY_BYTES = MAX_DATAGRAM_BYTES - HEADER_BYTES - MAC_BYTES
 FETCH_CHUNK_BYTES = 2048           # raw bytes per fetched chunk (base64 in the ack: 2 732)
 STATUS_PERIOD_S = 1.0
 MAX_SUPERVISORS = 16               # per-supervisor sequence state kept (least recently used out)
@@ -111,111 +95,8 @@ MACS_PER_POLL_NEWCOMERS = 16       # ... of which for supervisor IDs not yet kno
 MAX_SOURCES = 1024                 # per-address rate state kept
 SO_RXQ_OVFL = getattr(socket, "SO_RXQ_OVFL", 40)  # Linux <asm-generic/socket.h>
 _RECV_BUFFER_BYTES = 1 << 20
-SUPERVISOR_ID_MAX = 0xFFFF
-WORLD_SENDER = 0xFFFF             # an emulator's ground-truth status (never a robot ID)
-
-OPS = ("start", "stop", "pause", "resume", "save", "set", "fetch", "ping")
-FILES = ("log", "state", "config")
-MODES = ("walking", "acting", "waiting", "stopped", "paused")
-RUN_STATES = ("running", "paused", "stopped")
-
-REFUSAL_REASONS = (
-    "garbage",         # wrong magic, version or kind, or undecodable
-    "truncated",       # shorter than its header + MAC, or than its own length field
-    "oversize",        # longer than MAX_DATAGRAM_BYTES
-    "bad_mac",         # not signed with our swarm key
-    "malformed",       # signed, but the body is not the documented JSON
-    "replayed",        # sequence at or below the last accepted from that supervisor
-    "wrong_session",   # addressed to an earlier run of this robot
-    "unknown_op",      # an operation this robot does not know
-    "unknown_param",   # `set` of a parameter BehaviourParams does not have
-    "bad_value",       # `set` out of range or of the wrong type, or a bad fetch
-    "rate_limited",    # more datagrams past the cheap checks than a supervisor sends, from
-                       # one source address or from all together (dropped before the MAC)
-    "over_budget",     # the poll's MAC budget was spent (dropped before the MAC)
-)
 
 
-class Refused(Exception):
-    def __init__(self, reason: str, detail: str = ""):
-        super().__init__(f"{reason}: {detail}" if detail else reason)
-        self.reason = reason
-        self.detail = detail
-
-
-@dataclass(frozen=True)
-class Datagram:
-    kind: int
-    sender: int
-    sequence: int
-    body: dict
-    raw: bytes
-
-
-_check_key = check_swarm_key  # one rule for every signed channel (kobot.controller.config)
-
-
-def encode(key: bytes, kind: int, sender: int, sequence: int, body: dict) -> bytes:
-    """One signed datagram; ValueError when it would not fit or a field is out of range."""
-    key = _check_key(key)
-    if kind not in (KIND_STATUS, KIND_COMMAND, KIND_ACK):
-        raise ValueError(f"unknown datagram kind {kind}")
-    if not 0 <= sender <= 0xFFFF or not 0 <= sequence < 2 ** 64:
-        raise ValueError("sender must fit in uint16 and sequence in uint64")
-    payload = json.dumps(body, separators=(",", ":"), allow_nan=False).encode("utf-8")
-    if len(payload) > MAX_BODY_BYTES:
-        raise ValueError(f"the body is {len(payload)} bytes, over {MAX_BODY_BYTES}")
-    head = HEADER.pack(MAGIC, VERSION, kind, sender, sequence, len(payload)) + payload
-    return head + hmac.new(key, head, hashlib.sha256).digest()
-
-
-def precheck(data: bytes, kinds: tuple[int, ...] = (KIND_COMMAND,)) -> str | None:
-    """What is wrong with a datagram by its size and header alone (no MAC, no parsing beyond
-    the fixed header): a refusal reason, ``"not_command"`` for a well-formed datagram of a kind
-    not in ``kinds``, or None when it may be worth a MAC."""
-    n = len(data)
-    if n > MAX_DATAGRAM_BYTES:
-        return "oversize"
-    if n < HEADER_BYTES + MAC_BYTES:
-        return "truncated"
-    if data[:4] != MAGIC or data[4] != VERSION or data[5] not in (KIND_STATUS, KIND_COMMAND,
-                                                                  KIND_ACK):
-        return "garbage"
-    length = int.from_bytes(data[16:18], "little")
-    if n != HEADER_BYTES + length + MAC_BYTES:
-        return "truncated" if n < HEADER_BYTES + length + MAC_BYTES else "malformed"
-    if data[5] not in kinds:
-        return "not_command"
-    return None
-
-
-def decode(key: bytes, data: bytes) -> Datagram:
-    """Verify and parse one datagram; raises Refused(reason) for anything unacceptable."""
-    n = len(data)
-    if n > MAX_DATAGRAM_BYTES:
-        raise Refused("oversize")
-    if n < HEADER_BYTES + MAC_BYTES:
-        raise Refused("truncated")
-    data = bytes(data)
-    magic, version, kind, sender, sequence, length = HEADER.unpack_from(data)
-    if magic != MAGIC or version != VERSION or kind not in (KIND_STATUS, KIND_COMMAND, KIND_ACK):
-        raise Refused("garbage")
-    if n != HEADER_BYTES + length + MAC_BYTES:
-        raise Refused("truncated" if n < HEADER_BYTES + length + MAC_BYTES else "malformed")
-    head, mac = data[:-MAC_BYTES], data[-MAC_BYTES:]
-    if not hmac.compare_digest(hmac.new(key, head, hashlib.sha256).digest(), mac):
-        raise Refused("bad_mac")
-    try:
-        body = json.loads(head[HEADER_BYTES:].decode("utf-8"),
-                          parse_constant=lambda c: (_ for _ in ()).throw(ValueError(c)))
-    except (UnicodeDecodeError, ValueError, RecursionError):
-        raise Refused("malformed", "the body is not JSON") from None
-    if not isinstance(body, dict):
-        raise Refused("malformed", "the body is not a JSON object")
-    return Datagram(kind, sender, sequence, body, data)
-
-
-# ------------------------------------------------------------------------------ robot side
 class Supervised(Protocol):
     """What the agent needs of a robot's control loop (RobotController's adapter)."""
 
@@ -289,7 +170,7 @@ class SupervisionAgent:
         if not 0 <= robot_id <= 0xFFFE:
             raise ValueError(f"robot_id {robot_id} outside 0..65534")
         self.robot_id = robot_id
-        self._key = _check_key(key)
+        self._key = check_swarm_key(key)
         self.robot = robot
         self.run_state = "running" if start_running else "stopped"
         self.session = secrets.randbits(32) if session is None else session
@@ -616,231 +497,3 @@ class SupervisionAgent:
         except OSError:
             self.stats.send_errors += 1
             return False
-
-
-def load_swarm_settings(path: str | Path) -> tuple[bytes, int | None]:
-    """(key, supervision port or None) from a TOML file's [swarm] table; ValueError names the
-    problem."""
-    try:
-        import tomllib
-    except ModuleNotFoundError:  # pragma: no cover - Python 3.10
-        import tomli as tomllib
-
-    from kobot.controller.config import MAX_CONFIG_BYTES
-    from kobot.controller.safefile import read_regular_file
-
-    path = Path(path)
-    try:
-        data = tomllib.loads(read_regular_file(path, MAX_CONFIG_BYTES).decode("utf-8"))
-    except FileNotFoundError:
-        raise ValueError(f"--config {path}: no such file; copy a robot's config here or write a "
-                         "swarm.toml with [swarm] key_hex = \"...\"") from None
-    except OSError as exc:
-        raise ValueError(f"--config {path}: cannot read it ({exc.strerror or exc})") from None
-    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-        raise ValueError(f"--config {path}: cannot read it as TOML ({exc})") from None
-    swarm = data.get("swarm")
-    if not isinstance(swarm, dict) or not isinstance(swarm.get("key_hex"), str):
-        raise ValueError(f"--config {path}: needs a [swarm] table with key_hex, the robots' key")
-    try:
-        key = bytes.fromhex(swarm["key_hex"])
-    except ValueError:
-        raise ValueError(f"--config {path}: swarm.key_hex is not hex") from None
-    try:
-        key = check_swarm_key(key)
-    except ValueError as exc:
-        raise ValueError(f"--config {path}: {exc}") from None
-    if len(set(key)) == 1:   # the robots' config refuses such a key too
-        raise ValueError(f"--config {path}: swarm.key_hex is one repeated byte, not a secret; "
-                         "use the robots' key")
-    port = swarm.get("supervision_port")
-    if port is not None and (not isinstance(port, int) or not 1024 <= port <= 65535):
-        raise ValueError(f"--config {path}: swarm.supervision_port must be 1024..65535")
-    return key, port
-
-
-def parse_param_value(text: str) -> Any:
-    """A `kobot swarm set NAME=VALUE` value: a number, true/false, or a comma list of numbers."""
-    t = text.strip()
-    if t.lower() in ("true", "false"):
-        return t.lower() == "true"
-    try:
-        if "," in t:
-            return [float(v) for v in t.split(",") if v.strip()]
-        v = float(t)
-    except ValueError:
-        return t
-    if not math.isfinite(v):
-        raise ValueError(f"{text!r} is not a finite number")
-    return int(v) if v.is_integer() and "." not in t and "e" not in t.lower() else v
-
-
-def changed_params(params, values: dict[str, Any]):
-    """``params`` (a BehaviourParams) with ``values`` applied as one change, validated.
-
-    KeyError for a name BehaviourParams does not have; ValueError for a value of the wrong
-    type, out of range, or one that would reshape the Q-table (the action set or the landmark
-    count cannot change under a running robot's learning).
-    """
-    names = set(params.field_names())
-    clean: dict[str, Any] = {}
-    for raw_name, value in values.items():
-        name = str(raw_name).replace("-", "_")
-        if name not in names:
-            raise KeyError(name)
-        current = getattr(params, name)
-        if isinstance(current, bool) or current is None and isinstance(value, bool):
-            ok = isinstance(value, bool)
-        elif isinstance(current, (int, float)) or current is None:
-            try:
-                ok = isinstance(value, (int, float)) and not isinstance(value, bool) \
-                    and math.isfinite(value)
-            except OverflowError:   # an integer beyond any float
-                ok = False
-        elif isinstance(current, str):
-            ok = isinstance(value, str)
-        elif isinstance(current, (tuple, list)):
-            ok = isinstance(value, list) and all(
-                isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
-            value = tuple(float(v) for v in value) if ok else value
-        else:
-            ok = False
-        if not ok:
-            raise ValueError(f"{name} cannot be {value!r} (it is {type(current).__name__})")
-        clean[name] = value
-    new = params.replace(**clean)
-    new.validate_for_robot()        # the Kobot-T's own limits (top speed, turn rate), too
-    if (new.n_states, new.n_actions) != (params.n_states, params.n_actions):
-        raise ValueError(", ".join(sorted(clean)) + " would change the Q-table's shape "
-                         f"({params.n_states}x{params.n_actions}); restart the robot with it")
-    return new
-
-
-class ControllerSupervision:
-    """What a RobotController shows and obeys through the agent (the `Supervised` protocol).
-
-    The run loop hands it each cycle's record (``note``); the status is built from that, the
-    controller's counters, the boards' identities read at start and an optional battery monitor.
-    """
-
-    def __init__(self, controller, *, profile: str = "robot", files: dict | None = None,
-                 identities: dict | None = None, battery=None, base_params=None,
-                 params_file: Path | None = None, overrides: dict | None = None):
-        self.controller = controller
-        self.profile = profile
-        # `set` parameters are kept in params_file (kobot.controller.param_overrides) so that a
-        # restart applies them again; base_params are the config's, what `set --reset` returns to
-        self.base_params = base_params if base_params is not None else controller.params
-        self.params_file = None if params_file is None else Path(params_file)
-        self.overrides: dict[str, Any] = dict(overrides or {})
-        self.files = {k: (None if v is None else Path(v)) for k, v in (files or {}).items()}
-        self.identities = identities or {}
-        self.battery = battery
-        self.last = None
-        self._battery_v = None
-        self._battery_at = -math.inf
-
-    def note(self, record) -> None:
-        self.last = record
-
-    def status_fields(self) -> dict:
-        c = self.controller
-        s = c.stats
-        rec = self.last
-        floor = float(rec.floor) if rec is not None and rec.ok else math.nan
-        mode = "walking"
-        if rec is not None and rec.ok:
-            # the behaviour's modes: walk and turn (random walk, turning away), wait, goto (an
-            # RL action or LBA's return, driven by odometry)
-            mode = "waiting" if rec.waiting else ("acting" if rec.mode == "goto" else "walking")
-        links = {"llc": c.llc.stats, "rnb": c.rnb.stats}
-        body = {
-            "algo": c.algo, "profile": self.profile, "mode": mode,
-            "behaviour_state": rec.mode if rec is not None else "",
-            "on_cue": bool(math.isfinite(floor) and floor > c.params.cue_threshold),
-            "floor": None if not math.isfinite(floor) else round(floor, 1),
-            "q_updates": s.q_updates, "shares": s.shares, "merged_entries": s.merged_entries,
-            "cycles": s.cycles, "cycles_failed": s.failed_cycles, "saves": s.saves,
-            "bus_errors": {name: st.crc_errors + st.io_errors + getattr(st, "timeouts", 0)
-                           for name, st in links.items()},
-            "firmware": {k: v.get("firmware") for k, v in self.identities.items()},
-            "layout_hash": {k: v.get("layout_hash") for k, v in self.identities.items()},
-            "pose": None if rec is None or not rec.ok else
-            [round(rec.x_m, 3), round(rec.y_m, 3), round(rec.theta_rad, 3)],
-            "params_set": self.overrides,
-        }
-        stamp = getattr(c, "stamp", None)
-        if stamp is not None:
-            body["run_id"] = stamp.run_id
-            body["version"] = stamp.version
-        battery_v = self._read_battery()
-        if battery_v is not None:
-            body["battery_v"] = round(battery_v, 3)
-        return body
-
-    def _read_battery(self):
-        if self.battery is None:
-            return None
-        now = time.monotonic()
-        if now - self._battery_at > 5.0:          # an I2C read every 5 s is plenty for a LiPo
-            self._battery_at = now
-            try:
-                self._battery_v = float(self.battery.read().bus_voltage_v)
-            except (OSError, ValueError, AttributeError):
-                self._battery_v = None
-        return self._battery_v
-
-    def stop_motors(self) -> bool:
-        return self.controller.stop_motors()
-
-    def save(self) -> None:
-        self.controller.save()
-
-    def set_params(self, values: dict[str, Any]) -> None:
-        c = self.controller
-        new = changed_params(c.params, values)
-        c.params = new
-        c.params_record = new.to_record()
-        for name in values:
-            value = getattr(new, str(name).replace("-", "_"))
-            self.overrides[str(name).replace("-", "_")] = \
-                list(value) if isinstance(value, tuple) else value
-        self._keep_overrides()
-        # the cycle log records when the experiment's parameters changed
-        c.log_event("set", params=values, cycle=c.stats.cycles)
-
-    def reset_params(self) -> None:
-        """`kobot swarm set --reset`: back to the config's parameters (the kept file goes)."""
-        c = self.controller
-        if (self.base_params.n_states, self.base_params.n_actions) != \
-                (c.params.n_states, c.params.n_actions):  # pragma: no cover - set refuses those
-            raise ValueError("the config's parameters have another Q-table shape")
-        c.params = self.base_params
-        c.params_record = self.base_params.to_record()
-        self.overrides = {}
-        self._keep_overrides()
-        c.log_event("set_reset", cycle=c.stats.cycles)
-
-    def _keep_overrides(self) -> None:
-        from kobot.controller import param_overrides
-
-        if self.params_file is None:
-            return
-        c = self.controller
-        try:
-            if self.overrides:
-                stamp = c.stamp.fields()
-                param_overrides.save_overrides(self.params_file, self.overrides,
-                                               updated_utc=stamp["wall_utc"],
-                                               run_id=stamp["run_id"])
-            else:
-                param_overrides.clear_overrides(self.params_file)
-        except OSError as exc:  # the change holds in memory; a restart would lose it
-            import logging
-
-            logging.getLogger("kobot.supervision").warning(
-                "cannot keep the parameters in %s (%s): a restart returns to the config's "
-                "values", self.params_file, exc.strerror or exc)
-
-    def file_path(self, name: str) -> Path | None:
-        return self.files.get(name)

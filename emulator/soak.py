@@ -34,8 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
-from kobot.controller.comms import HEADER_BYTES, MAC_BYTES, MAGIC, VERSION
 from kobot.controller.persistence import decode_state
+from kobot.controller.qtable_wire import HEADER_BYTES, MAC_BYTES, MAGIC, VERSION
 from kobot.emulator.emulated_run import run_emulated, state_key, state_path
 from kobot.emulator.faults import FaultConfig
 from kobot.protocol.client import LlcClient, RnbClient

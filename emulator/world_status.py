@@ -12,7 +12,7 @@ from __future__ import annotations
 import socket
 import time
 
-from kobot.controller import supervision as sv
+from kobot.controller import supervision_wire as sv
 from kobot.world.truthlog import arena_of
 
 WORLD_PERIOD_S = 0.5

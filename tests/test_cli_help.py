@@ -143,7 +143,8 @@ def test_a_command_starts_without_importing_the_other_commands(monkeypatch):
     imported = set(proc.stdout.split())
     assert "kobot.cli.run" in imported
     for other in ("kobot.cli.swarm", "kobot.cli.supervisor", "kobot.cli.bench", "kobot.cli.sim",
-                  "kobot.controller.supervision", "kobot.protocol.stm32_bootloader"):
+                  "kobot.controller.supervision", "kobot.controller.supervision_wire",
+                  "kobot.protocol.stm32_bootloader"):
         assert other not in imported
     # and `kobot run ...` asks for just that command's parser
     from kobot.cli import main as cli_main

@@ -7,14 +7,9 @@ import socket
 
 import numpy as np
 
-from kobot.controller import comms
-from kobot.controller.comms import (
-    QTableLink,
-    QTableReceiver,
-    encode_message,
-    initial_sequence,
-    next_boot_epoch,
-)
+from kobot.controller import comms, qtable_wire
+from kobot.controller.comms import QTableLink, QTableReceiver
+from kobot.controller.qtable_wire import encode_message, initial_sequence, next_boot_epoch
 
 KEY = bytes(range(32))
 
@@ -102,11 +97,11 @@ def test_a_partner_keeps_90_percent_of_its_tables_through_10000_pps_from_rotatin
 
     rx = QTableLink(2, KEY, port=0, bind_address="127.0.0.1", expected_shape=(7, 6))
     tx = QTableLink(1, KEY, port=0, bind_address="127.0.0.1", destinations=[rx.address])
-    length = comms.HEADER_BYTES + 8 * 42 + comms.MAC_BYTES
+    length = qtable_wire.HEADER_BYTES + 8 * 42 + qtable_wire.MAC_BYTES
     flood = subprocess.Popen(
         [sys.executable, str(Path(__file__).with_name("flood.py")), "127.0.0.1",
          str(rx.address[1]), "10000", "7", "--sources", "512", "--source-address", "127.0.0.2",
-         "--valid-header", (comms.MAGIC + bytes([comms.VERSION, 0])).hex(),
+         "--valid-header", (qtable_wire.MAGIC + bytes([qtable_wire.VERSION, 0])).hex(),
          "--length", str(length)], stdout=subprocess.PIPE, text=True)
     heard = sent = 0
     try:

@@ -11,7 +11,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from kobot.controller.comms import (
+from kobot.controller.comms import QTableLink, QTableReceiver
+from kobot.controller.qtable_wire import (
     DROP_REASONS,
     HEADER,
     MAC_BYTES,
@@ -19,8 +20,6 @@ from kobot.controller.comms import (
     MAX_DATAGRAM_BYTES,
     NO_PARTNER,
     MessageRejected,
-    QTableLink,
-    QTableReceiver,
     decode_message,
     encode_message,
 )

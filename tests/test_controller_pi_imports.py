@@ -11,6 +11,10 @@ PI_MODULES = [
     "kobot.controller.odometry",
     "kobot.controller.peripherals",
     "kobot.controller.persistence",
+    "kobot.controller.qtable_wire",
+    "kobot.controller.supervised_controller",
+    "kobot.controller.supervision",
+    "kobot.controller.supervision_wire",
 ]
 
 
@@ -29,7 +33,8 @@ def test_robot_side_modules_import_without_the_sim_extra():
             importlib.import_module(module)
         # Q-table sharing merges with the behaviour's rule, imported when first needed.
         import numpy as np
-        from kobot.controller.comms import QTableReceiver, encode_message
+        from kobot.controller.comms import QTableReceiver
+        from kobot.controller.qtable_wire import encode_message
         key = bytes(range(32))
         rx = QTableReceiver(key, own_robot_id=1, expected_shape=(2, 2))
         rx.accept(encode_message(key, 2, 1, np.ones((2, 2)), waiting=True, partner_id=1))

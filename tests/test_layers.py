@@ -159,8 +159,6 @@ PY_FOLDERS = ORDER + ("top", "scripts")
 # An entry that is no longer an offender fails the test too, so the list cannot go stale.
 # ("file", path) or ("function", path, name)
 ALLOWED = {
-    ("file", "controller/comms.py"),                            # rooms
-    ("file", "controller/supervision.py"),                      # rooms
     ("function", "firmware/llc_bluepill/board/main.c", "main"),                 # rooms
     ("function", "firmware/llc_bluepill/core/llc_core.c", "llc_core_cycle"),    # rooms
     ("function", "firmware/common/kobot_regfile.c", "apply_write"),             # rooms

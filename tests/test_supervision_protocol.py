@@ -14,7 +14,9 @@ from hypothesis import strategies as st
 
 from kobot.cli.supervisor import Supervisor
 from kobot.controller import supervision as sv
+from kobot.controller import supervision_wire as wire
 from kobot.controller.behaviours.params import BehaviourParams
+from kobot.controller.supervised_controller import changed_params
 
 KEY = bytes(range(32))
 OTHER_KEY = bytes(range(1, 33))
@@ -46,7 +48,7 @@ class FakeRobot:
         self.saves += 1
 
     def set_params(self, values):
-        self.params = sv.changed_params(self.params, values)
+        self.params = changed_params(self.params, values)
 
     def file_path(self, name):
         return self.files.get(name)
@@ -133,7 +135,7 @@ def test_a_lost_ack_is_answered_again_without_acting_twice(swarm):
     sup, agent, robot = swarm
     _discover(sup, agent)
     seq = 10 ** 15
-    cmd = sv.encode(KEY, sv.KIND_COMMAND, 9, seq, {"robot": 3, "session": agent.session,
+    cmd = wire.encode(KEY, wire.KIND_COMMAND, 9, seq, {"robot": 3, "session": agent.session,
                                                    "op": "stop", "args": {}})
     first = agent.handle(cmd)
     again = agent.handle(cmd)
@@ -144,20 +146,20 @@ def test_a_lost_ack_is_answered_again_without_acting_twice(swarm):
 def test_forged_replayed_and_stale_commands_are_refused_and_counted(swarm):
     _sup, agent, robot = swarm
     body = {"robot": 3, "session": agent.session, "op": "start", "args": {}}
-    forged = sv.encode(OTHER_KEY, sv.KIND_COMMAND, 9, 100, body)
+    forged = wire.encode(OTHER_KEY, wire.KIND_COMMAND, 9, 100, body)
     assert agent.handle(forged) is None and agent.stats.refused["bad_mac"] == 1
-    old_session = sv.encode(KEY, sv.KIND_COMMAND, 9, 100, {**body, "session": agent.session ^ 1})
+    old_session = wire.encode(KEY, wire.KIND_COMMAND, 9, 100, {**body, "session": agent.session ^ 1})
     assert agent.handle(old_session) is None and agent.stats.refused["wrong_session"] == 1
-    newer = sv.encode(KEY, sv.KIND_COMMAND, 9, 200, body)
-    older = sv.encode(KEY, sv.KIND_COMMAND, 9, 150, {**body, "op": "stop"})
+    newer = wire.encode(KEY, wire.KIND_COMMAND, 9, 200, body)
+    older = wire.encode(KEY, wire.KIND_COMMAND, 9, 150, {**body, "op": "stop"})
     assert agent.handle(newer) is not None and agent.run_state == "running"
     assert agent.handle(older) is None and agent.stats.refused["replayed"] == 1
     assert agent.run_state == "running" and robot.saves == 0
     flipped = bytearray(newer)
     flipped[25] ^= 0x01
     assert agent.handle(bytes(flipped)) is None
-    unknown = sv.encode(KEY, sv.KIND_COMMAND, 9, 300, {**body, "op": "self_destruct"})
-    ack = sv.decode(KEY, agent.handle(unknown))
+    unknown = wire.encode(KEY, wire.KIND_COMMAND, 9, 300, {**body, "op": "self_destruct"})
+    ack = wire.decode(KEY, agent.handle(unknown))
     assert not ack.body["ok"] and agent.stats.refused["unknown_op"] == 1
 
 
@@ -205,23 +207,23 @@ def test_a_signed_but_malformed_body_is_refused_not_crashed_on(body):
     robot = _Counting()
     agent = _agent_without_socket(robot)
     try:
-        data = sv.encode(KEY, sv.KIND_COMMAND, 1, 5, {"robot": 3, "session": 1, "op": body,
+        data = wire.encode(KEY, wire.KIND_COMMAND, 1, 5, {"robot": 3, "session": 1, "op": body,
                                                       "args": body})
     except ValueError:
         return
     agent.handle(data)   # never raises
-    assert robot.acted == 0 or isinstance(body, str) and body in sv.OPS
+    assert robot.acted == 0 or isinstance(body, str) and body in wire.OPS
 
 
 def test_a_datagram_shorter_than_its_length_field_is_truncated():
-    data = sv.encode(KEY, sv.KIND_STATUS, 1, 1, {"a": 1})
-    with pytest.raises(sv.Refused) as r:
-        sv.decode(KEY, data[:-1])
+    data = wire.encode(KEY, wire.KIND_STATUS, 1, 1, {"a": 1})
+    with pytest.raises(wire.Refused) as r:
+        wire.decode(KEY, data[:-1])
     assert r.value.reason in ("truncated", "malformed")
     bad = bytearray(data)
     struct.pack_into("<H", bad, 16, 60000)
-    with pytest.raises(sv.Refused):
-        sv.decode(KEY, bytes(bad))
+    with pytest.raises(wire.Refused):
+        wire.decode(KEY, bytes(bad))
 
 
 class _Counting:
@@ -240,7 +242,7 @@ class _Counting:
         self.acted += 1
 
     def set_params(self, values):
-        self.params = sv.changed_params(self.params, values)
+        self.params = changed_params(self.params, values)
         self.acted += 1
 
     def file_path(self, name):
@@ -284,10 +286,10 @@ def test_a_command_from_a_forgotten_supervisor_cannot_be_replayed():
     agent = _agent_without_socket(robot)
     agent._forgotten_max_sequence = -1
     body = {"robot": 3, "session": 1, "op": "stop", "args": {}}
-    captured = sv.encode(KEY, sv.KIND_COMMAND, 100, 1000, body)
+    captured = wire.encode(KEY, wire.KIND_COMMAND, 100, 1000, body)
     assert agent.handle(captured) is not None and robot.acted == 2      # stop: motors + save
     for sid in range(200, 200 + sv.MAX_SUPERVISORS):                    # 16 other supervisors
-        agent.handle(sv.encode(KEY, sv.KIND_COMMAND, sid, 2000 + sid, {**body, "op": "start"}))
+        agent.handle(wire.encode(KEY, wire.KIND_COMMAND, sid, 2000 + sid, {**body, "op": "start"}))
     assert agent.handle(captured) is None and robot.acted == 2
     assert agent.stats.refused["replayed"] == 1
 
@@ -296,9 +298,9 @@ def test_a_signed_set_with_an_absurd_number_is_refused_not_fatal():
     robot = _Counting()
     agent = _agent_without_socket(robot)
     agent._forgotten_max_sequence = -1
-    data = sv.encode(KEY, sv.KIND_COMMAND, 1, 7, {"robot": 3, "session": 1, "op": "set",
+    data = wire.encode(KEY, wire.KIND_COMMAND, 1, 7, {"robot": 3, "session": 1, "op": "set",
                                                   "args": {"params": {"w_max_s": 10 ** 400}}})
-    ack = sv.decode(KEY, agent.handle(data))
+    ack = wire.decode(KEY, agent.handle(data))
     assert not ack.body["ok"] and ack.body["error"].startswith("bad_value")
 
 
@@ -307,9 +309,9 @@ def _forged_header(sender: int, n_body: int = 60) -> bytes:
     """A datagram that passes every check but the MAC (what a keyless attacker can send)."""
     import os
 
-    head = struct.pack("<4sBBHQH", sv.MAGIC, sv.VERSION, sv.KIND_COMMAND, sender, 2 ** 40,
+    head = struct.pack("<4sBBHQH", wire.MAGIC, wire.VERSION, wire.KIND_COMMAND, sender, 2 ** 40,
                        n_body)
-    return head + os.urandom(n_body) + os.urandom(sv.MAC_BYTES)
+    return head + os.urandom(n_body) + os.urandom(wire.MAC_BYTES)
 
 
 def test_forged_headers_from_rotating_ports_cost_few_macs_and_the_supervisors_stop_gets_in(swarm):
@@ -329,7 +331,7 @@ def test_forged_headers_from_rotating_ports_cost_few_macs_and_the_supervisors_st
             attackers[k % 512].sendto(_forged_header(k % 65536), target)
             if k == 1500:
                 seq = sup._next_sequence()
-                sup._sock.sendto(sv.encode(KEY, sv.KIND_COMMAND, sup.supervisor_id, seq,
+                sup._sock.sendto(wire.encode(KEY, wire.KIND_COMMAND, sup.supervisor_id, seq,
                                            {"robot": 3, "session": agent.session, "op": "stop",
                                             "args": {}}), target)
         macs_before = agent.stats.refused["bad_mac"]
@@ -371,10 +373,10 @@ def test_forged_headers_from_rotating_ports_cost_few_macs_and_the_supervisors_st
 def test_statuses_of_other_robots_on_a_shared_port_are_not_mac_checked():
     robot = _Counting()
     agent = _agent_without_socket(robot)
-    other = sv.encode(OTHER_KEY, sv.KIND_STATUS, 9, 1, {"robot": 9})
+    other = wire.encode(OTHER_KEY, wire.KIND_STATUS, 9, 1, {"robot": 9})
     assert agent.receive(other, ("127.0.0.1", 5)) is None
     assert agent.stats.refused_total == 0          # neither refused nor MAC'd: not for us
-    assert sv.precheck(other) == "not_command" and sv.precheck(b"KSV") == "truncated"
+    assert wire.precheck(other) == "not_command" and wire.precheck(b"KSV") == "truncated"
 
 
 def test_a_signed_set_beyond_what_the_tracks_can_do_is_refused_by_the_robot():
@@ -385,9 +387,9 @@ def test_a_signed_set_beyond_what_the_tracks_can_do_is_refused_by_the_robot():
     agent = _agent_without_socket(robot)
     for seq, (name, value) in enumerate((("u_max_m_s", 0.5), ("omega_max_rad_s", 1e9),
                                          ("kp_heading_per_s", 1e6), ("alpha", 1e-320)), 10):
-        data = sv.encode(KEY, sv.KIND_COMMAND, 1, seq, {"robot": 3, "session": 1, "op": "set",
+        data = wire.encode(KEY, wire.KIND_COMMAND, 1, seq, {"robot": 3, "session": 1, "op": "set",
                                                         "args": {"params": {name: value}}})
-        ack = sv.decode(KEY, agent.handle(data))
+        ack = wire.decode(KEY, agent.handle(data))
         assert not ack.body["ok"] and name in ack.body["error"], ack.body
     assert bp.ROBOT_BOUNDS["omega_max_rad_s"][1] == pytest.approx(2 * 0.12 / 0.099)
     # the simulators' profiles keep their own stand-ins (no turn-rate limit: 1e6)
@@ -402,16 +404,16 @@ def test_a_laptop_whose_clock_is_behind_still_stops_a_robot_that_forgot_other_su
     sup, agent, _robot = swarm
     now_us = time.time_ns() // 1000
     for sid in range(100, 100 + sv.MAX_SUPERVISORS + 1):      # laptop A's runs
-        ack = agent.handle(sv.encode(KEY, sv.KIND_COMMAND, sid, now_us + sid,
+        ack = agent.handle(wire.encode(KEY, wire.KIND_COMMAND, sid, now_us + sid,
                                      {"robot": 3, "session": agent.session, "op": "ping",
                                       "args": {}}))
-        assert sv.decode(KEY, ack).body["ok"]
+        assert wire.decode(KEY, ack).body["ok"]
     sup._sequence = now_us - 300 * 10**6                     # laptop B, 5 min behind
     _discover(sup, agent)
     ack = _pump(sup, agent, "stop", timeout_s=2.0)
     assert ack is not None and ack.ok, agent.stats.refused
     assert agent.run_state == "stopped"
     # a replay below the floor is still refused
-    old = sv.encode(KEY, sv.KIND_COMMAND, 300, now_us, {"robot": 3, "session": agent.session,
+    old = wire.encode(KEY, wire.KIND_COMMAND, 300, now_us, {"robot": 3, "session": agent.session,
                                                         "op": "start", "args": {}})
     assert agent.handle(old) is None and agent.run_state == "stopped"

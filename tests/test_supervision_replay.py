@@ -17,6 +17,7 @@ import time
 
 from kobot.cli.supervisor import Supervisor
 from kobot.controller import supervision as sv
+from kobot.controller import supervision_wire as wire
 
 KEY = bytes(range(32))
 
@@ -43,7 +44,7 @@ def _capture(sock: socket.socket) -> list[bytes]:
     out = []
     while True:
         try:
-            out.append(sock.recv(sv.MAX_DATAGRAM_BYTES + 1))
+            out.append(sock.recv(wire.MAX_DATAGRAM_BYTES + 1))
         except (BlockingIOError, TimeoutError):
             return out
 
@@ -158,7 +159,7 @@ def test_a_live_robot_is_verified_by_its_answer_to_a_challenge_and_a_new_address
         assert sup.stats.challenges_sent >= 1 and sup.stats.challenges_answered >= 1
         # one genuine status re-sent from elsewhere: not trusted, the view keeps the robot's
         # own address, and it is challenged there (answered by the real robot)
-        status = sv.encode(KEY, sv.KIND_STATUS, 4, 2 ** 63, {"robot": 4,
+        status = wire.encode(KEY, wire.KIND_STATUS, 4, 2 ** 63, {"robot": 4,
                                                              "session": agent.session})
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
             s.bind(("127.0.0.1", 0))

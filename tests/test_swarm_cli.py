@@ -14,6 +14,7 @@ import pytest
 
 from kobot.controller import supervision as sv
 from kobot.controller.behaviours.params import BehaviourParams
+from kobot.controller.supervised_controller import changed_params
 
 ROOT = Path(__file__).resolve().parents[1]
 KOBOT = [sys.executable, "-m", "kobot.cli.main"]
@@ -39,7 +40,7 @@ class Robot:
         pass
 
     def set_params(self, values):
-        self.params = sv.changed_params(self.params, values)
+        self.params = changed_params(self.params, values)
 
     def file_path(self, name):
         return self.log if name == "log" else None

@@ -21,7 +21,7 @@ from pathlib import Path
 import pytest
 
 from kobot.cli.supervisor import Supervisor
-from kobot.controller import supervision as sv
+from kobot.controller import supervision_wire as wire
 
 ROOT = Path(__file__).resolve().parents[1]
 KOBOT = [sys.executable, "-m", "kobot.cli.main"]
@@ -123,7 +123,7 @@ def test_a_supervisor_starts_changes_stops_and_collects_a_swarm(swarm, tmp_path)
     bad = sup.command([1], "set", {"params": {"w_max_s": -5.0}})[1]
     assert not bad.ok and "bad_value" in bad.error
 
-    forged = sv.encode(os.urandom(32), sv.KIND_COMMAND, 99, 2 ** 60,
+    forged = wire.encode(os.urandom(32), wire.KIND_COMMAND, 99, 2 ** 60,
                        {"robot": 2, "session": sup.robots[2].status["session"], "op": "stop",
                         "args": {}})
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
@@ -149,7 +149,7 @@ def test_a_supervisor_starts_changes_stops_and_collects_a_swarm(swarm, tmp_path)
         config = sup.fetch_file(rid, "config").decode()
         assert key_hex not in config and f"robot_id = {rid}" in config
     print(f"\nstart acknowledged by {N_ROBOTS} robots in {start_s * 1000:.0f} ms; "
-          f"status {sup.robots[1].status and len(sv.encode(bytes(32), 1, 1, 1, sup.robots[1].status))} "
+          f"status {sup.robots[1].status and len(wire.encode(bytes(32), 1, 1, 1, sup.robots[1].status))} "
           "bytes per datagram at 1 Hz")
 
 
