@@ -237,20 +237,44 @@ def test_an_emulated_run_takes_the_sharing_from_the_config_as_a_robot_does(tmp_p
         assert {"ir_tables_sent", "ir_tables_received", "ir_frames_failed"} <= set(r)
 
 
-def test_two_emulated_robots_that_meet_on_the_cue_swap_tables_over_their_rnb_boards(tmp_path):
+def _datagrams_sent(monkeypatch):
+    """Every datagram any socket of this process sends from now on: (family, destination)."""
+    import socket
+
+    sent = []
+    plain_sendto, plain_send = socket.socket.sendto, socket.socket.send
+
+    def sendto(self, data, *args):
+        if self.type == socket.SOCK_DGRAM:
+            sent.append((self.family, args[-1]))
+        return plain_sendto(self, data, *args)
+
+    def send(self, data, *args):
+        if self.type == socket.SOCK_DGRAM:
+            sent.append((self.family, self.getpeername()))
+        return plain_send(self, data, *args)
+
+    monkeypatch.setattr(socket.socket, "sendto", sendto)
+    monkeypatch.setattr(socket.socket, "send", send)
+    return sent
+
+
+def test_two_emulated_robots_that_meet_on_the_cue_swap_tables_over_their_rnb_boards(tmp_path,
+                                                                                     monkeypatch):
     """The full stack (issue 26): controllers, the generated client, the RnB firmware cores with
     their IR framing, and the emulator's link between the boards, in virtual time."""
     import json
 
     from kobot.emulator.emulated_run import run_emulated
 
+    datagrams = _datagrams_sent(monkeypatch)
     result = run_emulated("srla", 2, duration_s=300.0, seed=0, log_dir=tmp_path, sharing="ir")
+    assert datagrams == []                          # no table (nor anything else) went over UDP
     by_id = {r["robot_id"]: r for r in result.robot_stats}
     assert set(by_id) == {1, 2}
     for r in by_id.values():
         assert r["ir_tables_received"] >= 1 and r["ir_tables_sent"] >= 1
         assert r["ir_exchanges_completed"] >= 1
-        assert r["udp"] == {}                       # nothing went over UDP
     # the cycle logs: a table merged while waiting with the other robot, no sooner after the
     # pair's wait began (the earlier robot's first cycle of it) than one frame's airtime
     starts, merges = {1: [], 2: []}, []
@@ -273,6 +297,16 @@ def test_two_emulated_robots_that_meet_on_the_cue_swap_tables_over_their_rnb_boa
         theirs = [s for s in starts[other] if s <= t]
         began = min([began] + theirs[-1:])
         assert t - began >= shortest
+
+
+def test_the_same_swarm_over_wifi_sends_its_tables_as_datagrams(tmp_path, monkeypatch):
+    """The check above can fail: over Wi-Fi the same run's tables leave as UDP datagrams."""
+    from kobot.emulator.emulated_run import run_emulated
+
+    datagrams = _datagrams_sent(monkeypatch)
+    result = run_emulated("srla", 2, duration_s=300.0, seed=0, log_dir=tmp_path, sharing="wifi")
+    assert datagrams
+    assert sum(r["udp"]["accepted"] for r in result.robot_stats) >= 1   # and were taken in
 
 
 def test_the_boards_broken_frame_counters_are_counted_whole_past_one_byte_and_stop_at_their_top():

@@ -145,7 +145,7 @@ def test_symbol_errors_cost_retransmissions_at_the_frame_error_rate():
     assert abs(rate - fer) < 4 * se + 0.05       # the last frames of a table are shorter
 
 
-def test_sharing_over_ir_is_identical_in_both_engines_and_merges_later_than_wifi():
+def test_sharing_over_ir_is_identical_in_both_engines_and_counts_every_exchange_it_starts():
     setup = SHORT.with_(ir_symbol_error_rate=1e-3)
     a = simulate(setup, 2, seed=3, engine="python")
     b = simulate(setup, 2, seed=3, engine="numba")
@@ -158,6 +158,33 @@ def test_sharing_over_ir_is_identical_in_both_engines_and_merges_later_than_wifi
     assert c[IR.IRC_STARTED] > 0 and c[IR.IRC_FRAMES_FAILED] > 0
     assert c[IR.IRC_COMPLETED] == a.merges.sum()
     assert c[IR.IRC_STARTED] >= c[IR.IRC_COMPLETED] + c[IR.IRC_DROPPED]
+
+
+def _first_merge_step(setup, seed):
+    """The first step by whose end a trial has merged a table (bisection over run lengths: a
+    shorter run is the prefix of a longer one)."""
+    lo, hi = 0, setup.n_steps
+    assert simulate(setup, 1, seed=seed).merges.sum() > 0
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if simulate(setup.with_(duration_s=mid * setup.dt_s), 1, seed=seed).merges.sum() > 0:
+            hi = mid
+        else:
+            lo = mid
+    return hi
+
+
+@pytest.mark.parametrize("seed", [3, 5])
+def test_over_ir_the_first_table_merges_after_the_meeting_that_merges_it_over_wifi(seed):
+    wifi, ir = SHORT.with_(sharing="wifi"), SHORT
+    w = _first_merge_step(wifi, seed)
+    # the link has its own random stream: until the first meeting the two swarms are one swarm
+    before = {"duration_s": w * SHORT.dt_s, "nas_period_s": SHORT.dt_s}
+    np.testing.assert_array_equal(simulate(wifi.with_(**before), 1, seed=seed).nas,
+                                  simulate(ir.with_(**before), 1, seed=seed).nas)
+    i = _first_merge_step(ir, seed)
+    p = IR.link_params("ir")
+    assert (i - w) * SHORT.dt_s >= 2 * p[IR.IRP_FRAME_S]   # at least a frame each way on the air
 
 
 def test_an_ir_run_split_over_workers_or_resumed_is_the_same_run():
