@@ -155,14 +155,10 @@ MAX_FILE_LINES = 600
 MAX_FUNCTION_LINES = 80
 PY_FOLDERS = ORDER + ("top", "scripts")
 
-# Today's offenders, each owned by the helper who splits it; an entry is removed with the split.
-# An entry that is no longer an offender fails the test too, so the list cannot go stale.
-# ("file", path) or ("function", path, name)
-ALLOWED = {
-    ("function", "firmware/llc_bluepill/board/main.c", "main"),                 # rooms
-    ("function", "firmware/llc_bluepill/core/llc_core.c", "llc_core_cycle"),    # rooms
-    ("function", "firmware/common/kobot_regfile.c", "apply_write"),             # rooms
-}
+# Offenders allowed for now, each owned by the helper who splits it; an entry is removed with the
+# split. An entry that is no longer an offender fails the test too, so the list cannot go stale.
+# ("file", path) or ("function", path, name). Empty since issue 24's splits: keep it so.
+ALLOWED: set[tuple[str, ...]] = set()
 
 
 def _is_aside(rel: Path) -> bool:

@@ -242,37 +242,55 @@ static value_check_t check_value(const kobot_reg_desc_t *reg, uint8_t *p)
     return VALUE_OK;
 }
 
-static void apply_write(kobot_regfile_t *rf, uint8_t *bytes, uint32_t start, uint32_t len)
+/* The block a write of [start, start + len) of `bytes` lands on when it may be applied: inside
+ * the map, one whole writable block, its CRC right, and not an all-zero config block. NULL when
+ * it is rejected (the matching status flag and counter are set). */
+static const kobot_block_desc_t *block_to_write(kobot_regfile_t *rf, const uint8_t *bytes,
+                                                uint32_t start, uint32_t len)
 {
     const kobot_map_t *map = rf->map;
     if (start + len > map->map_size) {
         reject(rf, map->flag_write_rejected); /* runs past the map */
-        return;
+        return NULL;
     }
     const kobot_block_desc_t *blk = writable_block_at(map, start);
     if (blk == NULL || blk->size != len) {
         reject(rf, map->flag_write_rejected); /* read-only, hole, partial block */
-        return;
+        return NULL;
     }
-    uint8_t *data = bytes + start;
+    const uint8_t *data = bytes + start;
     if (!kobot_block_check_ok(map->i2c_address, (uint8_t)start, data, len)) {
         reject(rf, map->flag_crc_error);
-        return;
+        return NULL;
     }
     if (blk->kind == KOBOT_BLOCK_CONFIG && all_zero(data, len - KOBOT_BLOCK_CRC_BYTES)) {
         reject(rf, map->flag_write_rejected);
-        return;
+        return NULL;
     }
-    unsigned block_index = (unsigned)(blk - map->blocks);
-    unsigned first = 0;
+    return blk;
+}
+
+/* The index of the first register of a block in the map's register table. */
+static unsigned first_reg_of_block(const kobot_regfile_t *rf, unsigned block_index)
+{
+    const kobot_map_t *map = rf->map;
     if (block_index < KOBOT_REGFILE_MAX_BLOCKS) {
-        first = rf->first_reg[block_index];
-    } else {
-        while (first < map->n_regs && map->regs[first].block != block_index) {
-            first++; /* a map with very many blocks: no cached index, walk to it */
-        }
+        return rf->first_reg[block_index];
     }
-    bool clamped = false;
+    unsigned first = 0;
+    while (first < map->n_regs && map->regs[first].block != block_index) {
+        first++; /* a map with very many blocks: no cached index, walk to it */
+    }
+    return first;
+}
+
+/* Every value of the block's registers checked against its range, clamped in `data` where the
+ * spec says so: VALUE_INVALID at the first value that refuses the write, else VALUE_CLAMPED
+ * when any value was clamped, else VALUE_OK. */
+static value_check_t check_block_values(const kobot_map_t *map, unsigned first,
+                                        unsigned block_index, uint8_t *data, uint32_t start)
+{
+    value_check_t result = VALUE_OK;
     for (unsigned r = first; r < map->n_regs && map->regs[r].block == block_index; r++) {
         const kobot_reg_desc_t *reg = &map->regs[r];
         if (reg->type == KOBOT_TYPE_CRC16) {
@@ -281,26 +299,32 @@ static void apply_write(kobot_regfile_t *rf, uint8_t *bytes, uint32_t start, uin
         for (unsigned e = 0; e < reg->count; e++) {
             value_check_t c = check_value(reg, data + (reg->offset - start) + e * type_size[reg->type]);
             if (c == VALUE_INVALID) {
-                reject(rf, map->flag_write_rejected);
-                return;
+                return VALUE_INVALID;
             }
-            clamped |= (c == VALUE_CLAMPED);
+            if (c == VALUE_CLAMPED) {
+                result = VALUE_CLAMPED;
+            }
         }
     }
-    /* Everything checked: from here on the block changes as a whole. */
-    kobot_block_seal(map->i2c_address, (uint8_t)start, data, len);
-    if (clamped) {
-        kobot_regfile_set_status(rf, map->flag_clamped, true);
-        bump_counter(rf, map->off_err_clamped);
-    }
-    uint16_t status_clear = 0;
+    return result;
+}
+
+/* The checked block into the working image (its write-only registers read back as 0, its CRC
+ * over what reads back) and from there into a published image as one change. Returns whether
+ * the block holds the status-clear register, and its value in *status_clear. */
+static bool publish_block(kobot_regfile_t *rf, const kobot_block_desc_t *blk, unsigned first,
+                          const uint8_t *data, uint32_t start, uint32_t len,
+                          uint16_t *status_clear)
+{
+    const kobot_map_t *map = rf->map;
+    unsigned block_index = (unsigned)(blk - map->blocks);
     bool clears_status = false;
     memcpy(rf->working + start, data, len);
     for (unsigned r = first; r < map->n_regs && map->regs[r].block == block_index; r++) {
         const kobot_reg_desc_t *reg = &map->regs[r];
         if (reg->offset == map->off_status_clear) {
             clears_status = true;
-            status_clear = kobot_get_u16(data + (reg->offset - start));
+            *status_clear = kobot_get_u16(data + (reg->offset - start));
         }
         if (reg->access == KOBOT_ACCESS_WO) {
             memset(rf->working + reg->offset, 0, reg_bytes(reg)); /* write-only reads as 0 */
@@ -310,6 +334,32 @@ static void apply_write(kobot_regfile_t *rf, uint8_t *bytes, uint32_t start, uin
     uint8_t img = change_begin(rf);
     memcpy(rf->published[img] + start, rf->working + start, len);
     commit_change(rf, img);
+    return clears_status;
+}
+
+static void apply_write(kobot_regfile_t *rf, uint8_t *bytes, uint32_t start, uint32_t len)
+{
+    const kobot_map_t *map = rf->map;
+    const kobot_block_desc_t *blk = block_to_write(rf, bytes, start, len);
+    if (blk == NULL) {
+        return;
+    }
+    uint8_t *data = bytes + start;
+    unsigned block_index = (unsigned)(blk - map->blocks);
+    unsigned first = first_reg_of_block(rf, block_index);
+    value_check_t values = check_block_values(map, first, block_index, data, start);
+    if (values == VALUE_INVALID) {
+        reject(rf, map->flag_write_rejected);
+        return;
+    }
+    /* Everything checked: from here on the block changes as a whole. */
+    kobot_block_seal(map->i2c_address, (uint8_t)start, data, len);
+    if (values == VALUE_CLAMPED) {
+        kobot_regfile_set_status(rf, map->flag_clamped, true);
+        bump_counter(rf, map->off_err_clamped);
+    }
+    uint16_t status_clear = 0;
+    bool clears_status = publish_block(rf, blk, first, data, start, len, &status_clear);
     if (blk->heartbeat) {
         rf->ms_since_command = 0;
         rf->timed_out = 0;

@@ -107,13 +107,14 @@ static const uint8_t reset_cause_code[] = {
     [STM32F1_RESET_BROWN_OUT] = LLC_RESET_CAUSE_BROWN_OUT,
 };
 
-int main(void)
+/* Clocks, watchdog, the motor, encoder and floor peripherals (motors stopped), then the core
+ * from the encoders' first reading; the boot's reset cause and clock source go to the core. */
+static llc_boot_t boot_board(stm32f1_clocks_t *clocks)
 {
-    stm32f1_clocks_t clocks;
-    stm32f1_reset_cause_t cause = stm32f1_boot(&clocks, IWDG_TIMEOUT_MS);
+    stm32f1_reset_cause_t cause = stm32f1_boot(clocks, IWDG_TIMEOUT_MS);
 
     board_gpio_init();
-    board_motors_init(&clocks);
+    board_motors_init(clocks);
     float stop[2] = {0.0f, 0.0f};
     board_motors_apply(1, stop);
     board_encoders_init();
@@ -123,31 +124,108 @@ int main(void)
     board_encoders_read(raw);
     llc_boot_t boot = {
         .reset_cause = reset_cause_code[cause],
-        .clock_source = clocks.hse_failed ? LLC_CLOCK_SOURCE_HSI_PLL : LLC_CLOCK_SOURCE_HSE_PLL,
+        .clock_source = clocks->hse_failed ? LLC_CLOCK_SOURCE_HSI_PLL : LLC_CLOCK_SOURCE_HSE_PLL,
     };
     llc_core_init(&core, &boot, raw);
     kobot_regfile_defer_apply(&core.rf);
+    return boot;
+}
 
+/* The log UART (USART1, 115 200 baud) and the bridge UART (USART2) at its boot rate. */
+static void start_uarts(const stm32f1_clocks_t *clocks, uint32_t bridge_baud)
+{
     RCC->APB2ENR |= RCC_APB2ENR_USART1EN;
     RCC->APB1ENR |= RCC_APB1_USART2;
-    stm32f1_usart_init(&log_uart, clocks.apb2_hz, 115200u);
+    stm32f1_usart_init(&log_uart, clocks->apb2_hz, 115200u);
     bridge_uart.on_rx = bridge_received;
     bridge_uart.ctx = &core;
-    uint32_t bridge_baud = llc_uart_baud_hz(LLC_UART_BAUD_B9600);
-    stm32f1_usart_init(&bridge_uart, clocks.apb1_hz, bridge_baud);
+    stm32f1_usart_init(&bridge_uart, clocks->apb1_hz, bridge_baud);
     nvic_enable_irq(IRQ_USART1, 2);
     nvic_enable_irq(IRQ_USART2, 2);
+}
 
-    i2c_slave_start_i2c1(&i2c, LLC_I2C_ADDRESS, clocks.apb1_hz, &core.rf,
-                         stm32f1_delay_us); /* PB6/PB7 */
-
+static void log_banner(const llc_boot_t *boot, const stm32f1_clocks_t *clocks)
+{
     log_str("\r\nkobot llc ");
     log_kv("fw ", LLC_FW_MAJOR);
     log_kv(".", LLC_FW_MINOR);
     log_kv(".", LLC_FW_PATCH);
-    log_kv(" reset_cause ", boot.reset_cause);
-    log_kv(" sysclk_hz ", clocks.sysclk_hz);
-    log_str(clocks.hse_failed ? " HSE FAILED: on HSI\r\n" : "\r\n");
+    log_kv(" reset_cause ", boot->reset_cause);
+    log_kv(" sysclk_hz ", clocks->sysclk_hz);
+    log_str(clocks->hse_failed ? " HSE FAILED: on HSI\r\n" : "\r\n");
+}
+
+/* The I2C slave driver's poll, once per millisecond, with the I2C interrupts masked. */
+static void poll_i2c(uint32_t now)
+{
+    llc_port_lock();
+    int reset = i2c_slave_poll(&i2c, now);
+    llc_port_unlock();
+    if (reset) {
+        log_kv("i2c reset ", i2c.counters.peripheral_resets);
+        log_str("\r\n");
+    }
+}
+
+/* One control cycle: the sensors in, the core, the motors and the bridge UART's rate out, and
+ * the watchdog fed. */
+static void control_cycle(const stm32f1_clocks_t *clocks, uint32_t *bridge_baud)
+{
+    llc_inputs_t in = {
+        .floor_scans = board_floor_scans,
+        .floor_n_scans = FLOOR_DMA_SCANS,
+        .floor_next_scan = board_floor_next_scan(),
+        .i2c_bus_errors = (uint16_t)(i2c.counters.bus_errors + i2c.counters.arbitration_lost +
+                                     i2c.counters.overruns + i2c.counters.timeouts),
+        .i2c_resets = i2c.counters.peripheral_resets,
+    };
+    board_encoders_read(in.encoder_raw);
+    llc_outputs_t out;
+    llc_core_cycle(&core, &in, &out);
+    board_motors_apply(out.bridge == LLC_BRIDGE_COAST, out.duty);
+    if (out.uart_baud != 0u && out.uart_baud != *bridge_baud) {
+        *bridge_baud = out.uart_baud;
+        stm32f1_usart_set_baud(&bridge_uart, clocks->apb1_hz, *bridge_baud);
+    }
+    if (kobot_fifo_count(&core.uart_tx)) {
+        stm32f1_usart_kick(&bridge_uart); /* covers a kick lost to the TXEIE race */
+    }
+    stm32f1_iwdg_feed();
+}
+
+/* The once-a-second log line and the LED's heartbeat blink (the loop runs). */
+static void log_status(void)
+{
+    const uint8_t *img = kobot_regfile_published(&core.rf);
+    log_kv("seq ", kobot_get_u32(img + LLC_REG_SEQ));
+    log_kv(" status ", kobot_get_u16(img + LLC_REG_STATUS));
+    log_kv(" mode ", img[LLC_REG_ACTIVE_MODE]);
+    log_kv(" err_bus ", kobot_get_u16(img + LLC_REG_ERR_BUS));
+    log_str("\r\n");
+    PIN_LED_PORT->ODR ^= 1u << PIN_LED;
+}
+
+/* SysTick wakes the loop every millisecond, an I2C STOP with a write to apply at once. The check
+ * runs with PRIMASK set: an interrupt that becomes pending after it still ends the WFI (taken at
+ * cpsie), so a handed-over write never waits for the tick. */
+static void sleep_until_woken(void)
+{
+    uint32_t primask = irq_save();
+    if (!kobot_regfile_service_due(&core.rf)) {
+        __asm volatile("wfi");
+    }
+    irq_restore(primask);
+}
+
+int main(void)
+{
+    stm32f1_clocks_t clocks;
+    llc_boot_t boot = boot_board(&clocks);
+    uint32_t bridge_baud = llc_uart_baud_hz(LLC_UART_BAUD_B9600);
+    start_uarts(&clocks, bridge_baud);
+    i2c_slave_start_i2c1(&i2c, LLC_I2C_ADDRESS, clocks.apb1_hz, &core.rf,
+                         stm32f1_delay_us); /* PB6/PB7 */
+    log_banner(&boot, &clocks);
 
     log_wait_ms = 0u; /* from here on the control loop never waits for the log */
     uint32_t next_cycle = stm32f1_millis() + LLC_CONTROL_PERIOD_MS;
@@ -158,54 +236,16 @@ int main(void)
         uint32_t now = stm32f1_millis();
         if (now != last_poll) {
             last_poll = now;
-            llc_port_lock();
-            int reset = i2c_slave_poll(&i2c, now);
-            llc_port_unlock();
-            if (reset) {
-                log_kv("i2c reset ", i2c.counters.peripheral_resets);
-                log_str("\r\n");
-            }
+            poll_i2c(now);
         }
         if ((int32_t)(now - next_cycle) >= 0) {
             next_cycle += LLC_CONTROL_PERIOD_MS;
-            llc_inputs_t in = {
-                .floor_scans = board_floor_scans,
-                .floor_n_scans = FLOOR_DMA_SCANS,
-                .floor_next_scan = board_floor_next_scan(),
-                .i2c_bus_errors = (uint16_t)(i2c.counters.bus_errors + i2c.counters.arbitration_lost +
-                                             i2c.counters.overruns + i2c.counters.timeouts),
-                .i2c_resets = i2c.counters.peripheral_resets,
-            };
-            board_encoders_read(in.encoder_raw);
-            llc_outputs_t out;
-            llc_core_cycle(&core, &in, &out);
-            board_motors_apply(out.bridge == LLC_BRIDGE_COAST, out.duty);
-            if (out.uart_baud != 0u && out.uart_baud != bridge_baud) {
-                bridge_baud = out.uart_baud;
-                stm32f1_usart_set_baud(&bridge_uart, clocks.apb1_hz, bridge_baud);
-            }
-            if (kobot_fifo_count(&core.uart_tx)) {
-                stm32f1_usart_kick(&bridge_uart); /* covers a kick lost to the TXEIE race */
-            }
-            stm32f1_iwdg_feed();
+            control_cycle(&clocks, &bridge_baud);
         }
         if ((int32_t)(now - next_log) >= 0) {
             next_log += LOG_PERIOD_MS;
-            const uint8_t *img = kobot_regfile_published(&core.rf);
-            log_kv("seq ", kobot_get_u32(img + LLC_REG_SEQ));
-            log_kv(" status ", kobot_get_u16(img + LLC_REG_STATUS));
-            log_kv(" mode ", img[LLC_REG_ACTIVE_MODE]);
-            log_kv(" err_bus ", kobot_get_u16(img + LLC_REG_ERR_BUS));
-            log_str("\r\n");
-            PIN_LED_PORT->ODR ^= 1u << PIN_LED; /* heartbeat blink: the loop runs */
+            log_status();
         }
-        /* SysTick wakes the loop every millisecond, an I2C STOP with a write to apply at once.
-         * The check runs with PRIMASK set: an interrupt that becomes pending after it still
-         * ends the WFI (taken at cpsie), so a handed-over write never waits for the tick. */
-        uint32_t primask = irq_save();
-        if (!kobot_regfile_service_due(&core.rf)) {
-            __asm volatile("wfi");
-        }
-        irq_restore(primask);
+        sleep_until_woken();
     }
 }

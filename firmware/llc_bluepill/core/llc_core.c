@@ -204,6 +204,101 @@ static int16_t to_raw_i16(float value, float scale)
     return (int16_t)lrintf(raw);
 }
 
+/* The telemetry block's values of this cycle: uptime, encoders, wheel speeds, the duty driven,
+ * the floor sensors (averaged over the DMA scans, then scaled by the calibration), mode and
+ * move sequence. */
+static void fill_telemetry(const llc_core_t *c, const llc_inputs_t *in, const llc_outputs_t *out,
+                           const llc_config_t *cfg, const llc_floor_calibration_t *cal,
+                           llc_telemetry_t *tm)
+{
+    tm->uptime = c->uptime_ms;
+    for (unsigned i = 0; i < 2; i++) {
+        tm->encoder_counts[i] = c->encoder[i].counts;
+        tm->wheel_speed[i] = to_raw_i16(c->speed_m_s[i], LLC_REG_WHEEL_SPEED_SCALE);
+        tm->pwm_duty[i] = to_raw_i16(out->bridge == LLC_BRIDGE_ACTIVE ? out->duty[i] : 0.0f,
+                                     LLC_REG_PWM_DUTY_SCALE);
+    }
+    uint16_t floor_raw[FLOOR_SENSORS] = {0};
+    if (in->floor_scans != NULL && in->floor_n_scans > 0u) {
+        floor_average(in->floor_scans, in->floor_n_scans, in->floor_next_scan, cfg->floor_average,
+                      floor_raw);
+    }
+    memcpy(tm->floor_raw, floor_raw, sizeof floor_raw);
+    for (unsigned s = 0; s < FLOOR_SENSORS; s++) {
+        tm->floor_intensity[s] = floor_intensity(floor_raw[s], cal->floor_black[s],
+                                                 cal->floor_white[s]);
+    }
+    tm->active_mode = c->active_mode;
+    tm->move_done_seq = c->move_done_seq;
+}
+
+/* The status bits this cycle holds (move active) and the events it saw (a new I2C bus error). */
+static uint16_t update_status_state(llc_core_t *c, const llc_inputs_t *in)
+{
+    if (in->i2c_bus_errors != c->last_bus_errors) {
+        c->status_events |= LLC_STATUS_BUS_ERROR;
+        c->last_bus_errors = in->i2c_bus_errors;
+    }
+    uint16_t state = c->status_state & (uint16_t)~LLC_STATUS_MOVE_ACTIVE;
+    if (c->move_active) {
+        state |= LLC_STATUS_MOVE_ACTIVE;
+    }
+    c->status_state = state;
+    return state;
+}
+
+/* Telemetry, status and the error counters into the register file. */
+static void publish_telemetry(llc_core_t *c, const llc_inputs_t *in, const llc_telemetry_t *tm,
+                              uint16_t state, uint16_t dropped)
+{
+    /* Bytes of the telemetry block from uptime to floor_intensity, then mode and move seq: seq
+     * and status belong to the register file. */
+    kobot_regfile_device_write(&c->rf, LLC_REG_UPTIME, &tm->uptime,
+                               LLC_REG_STATUS - LLC_REG_UPTIME);
+    kobot_regfile_device_write(&c->rf, LLC_REG_ACTIVE_MODE, &tm->active_mode, 2);
+    kobot_regfile_set_status(&c->rf, LLC_STATUS_CLOCK_FALLBACK | LLC_STATUS_MOVE_ACTIVE, false);
+    kobot_regfile_set_status(&c->rf, (uint16_t)(state | c->status_events), true);
+    if (dropped != c->last_uart_dropped) {
+        kobot_regfile_set_status(&c->rf, LLC_STATUS_UART_OVERFLOW, true);
+        c->last_uart_dropped = dropped;
+    }
+    c->status_events = 0;
+    uint16_t counters[2] = {in->i2c_bus_errors, in->i2c_resets};
+    kobot_regfile_device_write(&c->rf, LLC_REG_ERR_BUS, counters, sizeof counters);
+}
+
+/* The UART bridge's receive block: what waits in the receive FIFO (its first bytes), the room
+ * in the transmit FIFO and the bytes dropped so far. */
+static void publish_uart_rx(llc_core_t *c, uint16_t dropped)
+{
+    llc_uart_rx_t rx;
+    memset(&rx, 0, sizeof rx);
+    uint16_t available = kobot_fifo_count(&c->uart_rx);
+    rx.uart_rx_available = (uint8_t)(available > 255u ? 255u : available);
+    rx.uart_rx_len = (uint8_t)(available > LLC_REG_UART_RX_DATA_COUNT ? LLC_REG_UART_RX_DATA_COUNT
+                                                                      : available);
+    for (uint8_t i = 0; i < rx.uart_rx_len; i++) {
+        rx.uart_rx_data[i] = kobot_fifo_peek(&c->uart_rx, i);
+    }
+    uint16_t free_tx = kobot_fifo_free(&c->uart_tx);
+    rx.uart_tx_free = (uint8_t)(free_tx > 255u ? 255u : free_tx);
+    rx.uart_rx_dropped = dropped;
+    kobot_regfile_device_write(&c->rf, LLC_BLOCK_UART_RX_OFFSET, &rx, sizeof rx - 1u);
+}
+
+/* The command timed out in this cycle's tick: the command block is back at its reset values
+ * (mode off), so stop now, not next cycle. */
+static void stop_on_timeout(llc_core_t *c, llc_outputs_t *out)
+{
+    out->bridge = LLC_BRIDGE_COAST;
+    out->duty[0] = out->duty[1] = 0.0f;
+    c->active_mode = LLC_CONTROL_MODE_OFF;
+    c->move_active = 0;
+    for (unsigned i = 0; i < 2; i++) {
+        speed_pid_reset(&c->pid[i], c->speed_m_s[i]);
+    }
+}
+
 void llc_core_cycle(llc_core_t *c, const llc_inputs_t *in, llc_outputs_t *out)
 {
     llc_command_t cmd;
@@ -228,76 +323,15 @@ void llc_core_cycle(llc_core_t *c, const llc_inputs_t *in, llc_outputs_t *out)
     out->uart_baud = llc_uart_baud_hz(cfg.uart_baud);
 
     llc_telemetry_t tm;
-    tm.uptime = c->uptime_ms;
-    for (unsigned i = 0; i < 2; i++) {
-        tm.encoder_counts[i] = c->encoder[i].counts;
-        tm.wheel_speed[i] = to_raw_i16(c->speed_m_s[i], LLC_REG_WHEEL_SPEED_SCALE);
-        tm.pwm_duty[i] = to_raw_i16(out->bridge == LLC_BRIDGE_ACTIVE ? out->duty[i] : 0.0f,
-                                    LLC_REG_PWM_DUTY_SCALE);
-    }
-    uint16_t floor_raw[FLOOR_SENSORS] = {0};
-    if (in->floor_scans != NULL && in->floor_n_scans > 0u) {
-        floor_average(in->floor_scans, in->floor_n_scans, in->floor_next_scan, cfg.floor_average,
-                      floor_raw);
-    }
-    memcpy(tm.floor_raw, floor_raw, sizeof floor_raw);
-    for (unsigned s = 0; s < FLOOR_SENSORS; s++) {
-        tm.floor_intensity[s] = floor_intensity(floor_raw[s], cal.floor_black[s], cal.floor_white[s]);
-    }
-    tm.active_mode = c->active_mode;
-    tm.move_done_seq = c->move_done_seq;
-
-    if (in->i2c_bus_errors != c->last_bus_errors) {
-        c->status_events |= LLC_STATUS_BUS_ERROR;
-        c->last_bus_errors = in->i2c_bus_errors;
-    }
-    uint16_t state = c->status_state & (uint16_t)~LLC_STATUS_MOVE_ACTIVE;
-    if (c->move_active) {
-        state |= LLC_STATUS_MOVE_ACTIVE;
-    }
-    c->status_state = state;
-    uint16_t dropped = c->uart_rx_dropped;
-
-    /* Bytes of the telemetry block from uptime to floor_intensity, then mode and move seq: seq
-     * and status belong to the register file. */
-    kobot_regfile_device_write(&c->rf, LLC_REG_UPTIME, &tm.uptime,
-                               LLC_REG_STATUS - LLC_REG_UPTIME);
-    kobot_regfile_device_write(&c->rf, LLC_REG_ACTIVE_MODE, &tm.active_mode, 2);
-    kobot_regfile_set_status(&c->rf, LLC_STATUS_CLOCK_FALLBACK | LLC_STATUS_MOVE_ACTIVE, false);
-    kobot_regfile_set_status(&c->rf, (uint16_t)(state | c->status_events), true);
-    if (dropped != c->last_uart_dropped) {
-        kobot_regfile_set_status(&c->rf, LLC_STATUS_UART_OVERFLOW, true);
-        c->last_uart_dropped = dropped;
-    }
-    c->status_events = 0;
-    uint16_t counters[2] = {in->i2c_bus_errors, in->i2c_resets};
-    kobot_regfile_device_write(&c->rf, LLC_REG_ERR_BUS, counters, sizeof counters);
-
-    llc_uart_rx_t rx;
-    memset(&rx, 0, sizeof rx);
-    uint16_t available = kobot_fifo_count(&c->uart_rx);
-    rx.uart_rx_available = (uint8_t)(available > 255u ? 255u : available);
-    rx.uart_rx_len = (uint8_t)(available > LLC_REG_UART_RX_DATA_COUNT ? LLC_REG_UART_RX_DATA_COUNT
-                                                                      : available);
-    for (uint8_t i = 0; i < rx.uart_rx_len; i++) {
-        rx.uart_rx_data[i] = kobot_fifo_peek(&c->uart_rx, i);
-    }
-    uint16_t free_tx = kobot_fifo_free(&c->uart_tx);
-    rx.uart_tx_free = (uint8_t)(free_tx > 255u ? 255u : free_tx);
-    rx.uart_rx_dropped = dropped;
-    kobot_regfile_device_write(&c->rf, LLC_BLOCK_UART_RX_OFFSET, &rx, sizeof rx - 1u);
+    fill_telemetry(c, in, out, &cfg, &cal, &tm);
+    uint16_t state = update_status_state(c, in);
+    uint16_t dropped = c->uart_rx_dropped; /* read once: the UART interrupt counts it */
+    publish_telemetry(c, in, &tm, state, dropped);
+    publish_uart_rx(c, dropped);
 
     c->timeout_now = 0;
     kobot_regfile_tick(&c->rf, LLC_CONTROL_PERIOD_MS);
-
     if (c->timeout_now) {
-        /* The command block is back at its reset values (mode off): stop now, not next cycle. */
-        out->bridge = LLC_BRIDGE_COAST;
-        out->duty[0] = out->duty[1] = 0.0f;
-        c->active_mode = LLC_CONTROL_MODE_OFF;
-        c->move_active = 0;
-        for (unsigned i = 0; i < 2; i++) {
-            speed_pid_reset(&c->pid[i], c->speed_m_s[i]);
-        }
+        stop_on_timeout(c, out);
     }
 }
