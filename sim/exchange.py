@@ -21,6 +21,26 @@ from kobot.controller.jit import jitable
 
 
 @jitable
+def exchange_partner(ct, i):
+    """The robot that robot ``i`` starts an exchange with in this step, or -1: ``i`` raised
+    CMD_SHARE naming a partner j, SRLA's rule (srla.may_merge, the robots' rule too) lets the two
+    merge now, and the pair is not handled at j (when both started this step, the lower index
+    takes it). Every sharing of the wait-together rule (Wi-Fi here, IR in kobot.sim.irshare)
+    asks it."""
+    n = ct.shape[0]
+    if ct[i, CMD_SHARE] != 1.0:
+        return -1
+    j = int(ct[i, CMD_PARTNER_ID])
+    if j < 0 or j >= n or j == i:
+        return -1
+    if not may_merge(i, True, j, j, ct[j, CMD_WAITING] == 1.0, int(ct[j, CMD_PARTNER_ID])):
+        return -1
+    if ct[j, CMD_SHARE] == 1.0 and j < i:
+        return -1  # both started this step: the pair was handled at j
+    return j
+
+
+@jitable
 def share_q_tables(qt, ct):
     """SRLA exchange in one trial: a robot that starts waiting with a partner who is waiting with
     it merges tables with it (both ways, so both end with the entry-wise max). Returns the number
@@ -29,15 +49,10 @@ def share_q_tables(qt, ct):
     exchanges = 0
     for i in range(n):
         if ct[i, CMD_SHARE] != 1.0:
-            continue  # the common case, answered before anything else is read
-        j = int(ct[i, CMD_PARTNER_ID])
-        if j < 0 or j >= n or j == i:
+            continue  # the common case, answered before the rule is asked
+        j = exchange_partner(ct, i)
+        if j < 0:
             continue
-        if not may_merge(i, ct[i, CMD_SHARE] == 1.0, j, j, ct[j, CMD_WAITING] == 1.0,
-                         int(ct[j, CMD_PARTNER_ID])):
-            continue
-        if ct[j, CMD_SHARE] == 1.0 and j < i:
-            continue  # both started this step: the pair was handled at j
         merge_q(qt[i], qt[j])
         merge_q(qt[j], qt[i])
         exchanges += 1

@@ -50,6 +50,7 @@ from kobot.controller.behaviours.srla import may_merge
 from kobot.controller.irshare import SHARINGS, TABLE_HEADER_BYTES
 from kobot.controller.jit import jitable
 from kobot.emulator.faults import FaultConfig
+from kobot.sim.exchange import exchange_partner
 from kobot.world.layout import S_RNB_ID
 
 #: the emulator's default per-mark symbol error rate of the IR data link (one source)
@@ -281,8 +282,10 @@ def sees(st, i, j):
 
 @jitable
 def still_waiting_together(ct, i, j):
-    return (ct[i, CMD_WAITING] == 1.0 and int(ct[i, CMD_PARTNER_ID]) == j
-            and ct[j, CMD_WAITING] == 1.0 and int(ct[j, CMD_PARTNER_ID]) == i)
+    """An exchange under way goes on while SRLA's rule still lets the pair merge (i waits with
+    j, j with i): srla.may_merge, as when it started."""
+    return may_merge(i, ct[i, CMD_WAITING] == 1.0, int(ct[i, CMD_PARTNER_ID]), j,
+                     ct[j, CMD_WAITING] == 1.0, int(ct[j, CMD_PARTNER_ID]))
 
 
 @jitable
@@ -377,15 +380,10 @@ def ir_share_step(irp, qt, qsnap, ct, st, irs, irc, u, dt_s):
             completed += advance_exchange(irp, qt, qsnap, irs, irc, i, j, u[i], dt_s)
     for i in range(n):
         if ct[i, CMD_SHARE] != 1.0:
+            continue  # the common case, answered before the rule is asked
+        j = exchange_partner(ct, i)
+        if j < 0:
             continue
-        j = int(ct[i, CMD_PARTNER_ID])
-        if j < 0 or j >= n or j == i:
-            continue
-        if not may_merge(i, ct[i, CMD_SHARE] == 1.0, j, j, ct[j, CMD_WAITING] == 1.0,
-                         int(ct[j, CMD_PARTNER_ID])):
-            continue
-        if ct[j, CMD_SHARE] == 1.0 and j < i:
-            continue  # both started this step: the pair was handled at j
         if irs[i, IRS_PEER] >= 0.0 or irs[j, IRS_PEER] >= 0.0:
             continue  # one of them is still in another exchange
         start_exchange(irp, qt, qsnap, irs, i, j)
