@@ -148,6 +148,16 @@ class WorldConfig:
     #: > 0: initial positions drawn without replacement from a grid of this spacing (H:165-177,
     #: 84 px = 0.328125 m), headings from start_grid_headings values evenly spaced over [0, 360]
     #: deg inclusive; 0: uniform random contact-free poses
+    #: how close a robot's centre may come to a wall; None: its radius (the body touches the wall).
+    #: The reference simulator clamps centres to [1, L - 1] px (03d9b2e H:781-784, b61e1d7
+    #: H:626-629: 1 px = 0.00390625 m), so a robot it does not turn away from a wall (an LBA
+    #: return at an unwrapped heading) presses its centre almost onto the wall
+    wall_clearance_m: float | None = packed(None, encode=lambda c: c.wall_clearance)
+    #: False: walls are not reported in the RnB sectors (so they never hide a robot there). The
+    #: reference simulator's robots sense no walls: walls act only through its reflection rule, and
+    #: two robots meet by centre distance alone, whatever is between them (03d9b2e H:498-510,
+    #: b61e1d7 H:360-373); its profiles use no wall reading (no virtual force, no RnB hit rule)
+    rnb_senses_walls: bool = True
     start_grid_spacing_m: float = unpacked(0.0)
     start_grid_headings: int = unpacked(10)
     #: the cue's centre at the middle of the short side and this fraction of the long side
@@ -186,6 +196,10 @@ class WorldConfig:
                 problems.append(f"{name} must be >= 0 (0: off), got {getattr(self, name)!r}")
         if int(self.start_grid_headings) != self.start_grid_headings or self.start_grid_headings < 1:
             problems.append(f"start_grid_headings must be a positive integer (got {self.start_grid_headings!r})")
+        if self.wall_clearance_m is not None and not 0 <= self.wall_clearance_m < 0.5 * min(
+                self.arena_width_m, self.arena_height_m):
+            problems.append("wall_clearance_m must lie in [0, half the arena's short side) or be None "
+                            f"(got {self.wall_clearance_m!r})")
         if self.cue_centre_long_fraction is not None and not 0 <= self.cue_centre_long_fraction <= 1:
             problems.append("cue_centre_long_fraction must lie in [0, 1] or be None "
                             f"(got {self.cue_centre_long_fraction!r})")
@@ -211,6 +225,10 @@ class WorldConfig:
         cx = self.arena_width_m / 2 if self.cue_x_m is None else self.cue_x_m
         cy = self.arena_height_m / 2 if self.cue_y_m is None else self.cue_y_m
         return cx, cy
+
+    @property
+    def wall_clearance(self) -> float:
+        return self.robot_radius_m if self.wall_clearance_m is None else self.wall_clearance_m
 
     @property
     def cue_sigma(self) -> float:

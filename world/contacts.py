@@ -18,6 +18,7 @@ from kobot.world.config import (
     P_ARENA_W_M,
     P_CONTACT_PASSES,
     P_ROBOT_RADIUS_M,
+    P_WALL_CLEARANCE_M,
 )
 from kobot.world.layout import W_PREV_X, W_PREV_Y, W_X, W_Y
 from kobot.world.sensors import (
@@ -39,9 +40,10 @@ def _clamp(v, lo, hi):
 
 
 @hot_jitable
-def _push_apart(wt, i, j, xi, yi, dx, dy, d2, r, hi_x, hi_y, target):
+def _push_apart(wt, i, j, xi, yi, dx, dy, d2, lo, hi_x, hi_y, target):
     """Separate overlapping robots i (at xi, yi) and j (j - i = (dx, dy)) to a centre distance
-    of ``target``, each clamped into the arena; returns i's new position (j's is written)."""
+    of ``target``, each clamped into the arena ([lo, hi]); returns i's new position (j's is
+    written)."""
     xs = wt[W_X]
     ys = wt[W_Y]
     px = wt[W_PREV_X]
@@ -66,17 +68,17 @@ def _push_apart(wt, i, j, xi, yi, dx, dy, d2, r, hi_x, hi_y, target):
     dn = dx * nx + dy * ny
     push = -dn + math.sqrt(dn * dn - d2 + target * target)
     # each takes half; what a wall stops one of them from taking, the other takes
-    nxi = _clamp(xi - 0.5 * push * nx, r, hi_x)
-    nyi = _clamp(yi - 0.5 * push * ny, r, hi_y)
+    nxi = _clamp(xi - 0.5 * push * nx, lo, hi_x)
+    nyi = _clamp(yi - 0.5 * push * ny, lo, hi_y)
     rest = push - ((xi - nxi) * nx + (yi - nyi) * ny)
     xj = xs[j]
     yj = ys[j]
-    nxj = _clamp(xj + rest * nx, r, hi_x)
-    nyj = _clamp(yj + rest * ny, r, hi_y)
+    nxj = _clamp(xj + rest * nx, lo, hi_x)
+    nyj = _clamp(yj + rest * ny, lo, hi_y)
     rest -= (nxj - xj) * nx + (nyj - yj) * ny
     if rest > 0.0:
-        nxi = _clamp(nxi - rest * nx, r, hi_x)
-        nyi = _clamp(nyi - rest * ny, r, hi_y)
+        nxi = _clamp(nxi - rest * nx, lo, hi_x)
+        nyi = _clamp(nyi - rest * ny, lo, hi_y)
     xs[i] = nxi
     ys[i] = nyi
     xs[j] = nxj
@@ -85,7 +87,7 @@ def _push_apart(wt, i, j, xi, yi, dx, dy, d2, r, hi_x, hi_y, target):
 
 
 @jitable
-def _relax_pass(wt, st, record, r, hi_x, hi_y, reach, target):
+def _relax_pass(wt, st, record, r, lo, hi_x, hi_y, reach, target):
     """One Gauss-Seidel pass over the pairs: push every overlapping pair apart. Until the first
     push, with record, the robot-robot RnB readings go into st (they are complete when the
     pass finds no overlap). Returns whether any pair overlapped."""
@@ -114,7 +116,7 @@ def _relax_pass(wt, st, record, r, hi_x, hi_y, reach, target):
                     robot_pair_seen(wt, st, i, j, dx, dy, d2, dmin, reach)
                 continue
             touched = True
-            xi, yi = _push_apart(wt, i, j, xi, yi, dx, dy, d2, r, hi_x, hi_y, target)
+            xi, yi = _push_apart(wt, i, j, xi, yi, dx, dy, d2, lo, hi_x, hi_y, target)
     return touched
 
 
@@ -155,16 +157,17 @@ def solve_contacts(params, wt, st, record):
     xs = wt[W_X]
     ys = wt[W_Y]
     r = params[P_ROBOT_RADIUS_M]
-    hi_x = params[P_ARENA_W_M] - r
-    hi_y = params[P_ARENA_H_M] - r
+    lo = params[P_WALL_CLEARANCE_M]   # the robot radius unless a profile says otherwise
+    hi_x = params[P_ARENA_W_M] - lo
+    hi_y = params[P_ARENA_H_M] - lo
     dmin = 2.0 * r
     target = dmin + _CONTACT_MARGIN_M
     reach = rnb_reach(params)
     for i in range(n):
-        xs[i] = _clamp(xs[i], r, hi_x)
-        ys[i] = _clamp(ys[i], r, hi_y)
+        xs[i] = _clamp(xs[i], lo, hi_x)
+        ys[i] = _clamp(ys[i], lo, hi_y)
     for _ in range(int(params[P_CONTACT_PASSES])):
-        if not _relax_pass(wt, st, record, r, hi_x, hi_y, reach, target):
+        if not _relax_pass(wt, st, record, r, lo, hi_x, hi_y, reach, target):
             return 0
     # jammed: undo the moves of robots still overlapping until the crowd is contact-free
     sent_back = _send_back_jammed(wt, dmin * dmin)

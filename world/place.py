@@ -61,11 +61,12 @@ def set_poses(world: np.ndarray, config: WorldConfig, x_m, y_m, theta_rad) -> No
     shape = (world.shape[0], world.shape[2])
     if x.shape != shape or y.shape != shape or th.shape != shape:
         raise ValueError(f"poses must be shaped (n_trials, n_robots) = {shape}")
-    r = config.robot_radius_m
+    r = config.wall_clearance  # the robot radius unless a profile says otherwise
     tol = 1e-9
     if (x.min() < r - tol or x.max() > config.arena_width_m - r + tol
             or y.min() < r - tol or y.max() > config.arena_height_m - r + tol):
-        raise ValueError("a robot is outside the arena: keep x in [r, w - r] and y in [r, h - r]")
+        raise ValueError("a robot is outside the arena: keep x in [c, w - c] and y in [c, h - c] "
+                         "(c: wall_clearance_m, by default the robot radius)")
     if shape[1] > 1:
         d = np.hypot(x[:, :, None] - x[:, None, :], y[:, :, None] - y[:, None, :])
         d[:, np.arange(shape[1]), np.arange(shape[1])] = np.inf

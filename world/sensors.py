@@ -36,6 +36,7 @@ from kobot.world.config import (
     P_N_LANDMARKS,
     P_RNB_MAX_RANGE_M,
     P_RNB_RANGE_NOISE_M,
+    P_RNB_SENSES_WALLS,
     P_ROBOT_RADIUS_M,
 )
 from kobot.world.floor import floor_intensity, on_cue
@@ -215,6 +216,7 @@ def sense_own(params, wt, nt, st):
     reach = rnb_reach(params)
     w = params[P_ARENA_W_M]
     h = params[P_ARENA_H_M]
+    sees_walls = params[P_RNB_SENSES_WALLS] != 0.0
     cam_r2 = params[P_CAM_RANGE_M] * params[P_CAM_RANGE_M]
     half_fov = 0.5 * params[P_CAM_FOV_RAD]
     cos_max_inc = math.cos(params[P_CAM_MAX_INCIDENCE_RAD])
@@ -227,14 +229,15 @@ def sense_own(params, wt, nt, st):
         st[i, S_FLOOR] = floor_intensity(params, x, y)
         st[i, S_ON_CUE] = 1.0 if on_cue(params, x, y) else 0.0
         # walls: perpendicular distance and outward direction of each of the four
-        if x - r <= reach:
-            _wall_into_sectors(st, i, x, PI - th, r, reach)
-        if w - x - r <= reach:
-            _wall_into_sectors(st, i, w - x, -th, r, reach)
-        if y - r <= reach:
-            _wall_into_sectors(st, i, y, -0.5 * PI - th, r, reach)
-        if h - y - r <= reach:
-            _wall_into_sectors(st, i, h - y, 0.5 * PI - th, r, reach)
+        if sees_walls:
+            if x - r <= reach:
+                _wall_into_sectors(st, i, x, PI - th, r, reach)
+            if w - x - r <= reach:
+                _wall_into_sectors(st, i, w - x, -th, r, reach)
+            if y - r <= reach:
+                _wall_into_sectors(st, i, y, -0.5 * PI - th, r, reach)
+            if h - y - r <= reach:
+                _wall_into_sectors(st, i, h - y, 0.5 * PI - th, r, reach)
         best, best_d2, best_b = _camera_pick(params, x, y, th, cam_r2, half_fov, cos_max_inc)
         if best < 0:
             st[i, S_LM_INDEX] = -1.0
