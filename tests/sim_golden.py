@@ -95,7 +95,9 @@ def sim_cases():
     # the reference simulator's mechanics (issue 19): the profiles that use them, each algorithm,
     # quiet, the small and the large setting (rla-reference as it is now, not the frozen copy)
     # (re-recorded when those three profiles took the simulator's per-pair meeting flags, R16:
-    # a deliberate change of the profiles; every other case kept its digest)
+    # a deliberate change of the profiles; every other case kept its digest; and again, 17 of their
+    # long cases, when they took the simulator's wall rules, wall_clearance_m = 1 px and
+    # rnb_senses_walls = false, R35: every other case kept its digest)
     for label, profile in (("thesis-code", "thesis-code"), ("thesis-cases", "thesis-cases"),
                            ("rla-reference-mechanics", "rla-reference-now")):
         for algo in ALGOS:
