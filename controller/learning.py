@@ -59,7 +59,10 @@ class LearningKeeper:
                     "landmark_changes": int(self.state[STATE_LM_CHANGES]),
                     "waits": int(self.state[STATE_N_WAITS]),
                     "merged_entries": self.stats.merged_entries}
-        counters.update({key: kind(self.state[index]) for key, index, kind in self._memory_fields})
+        for n, (key, index, kind) in enumerate(self._memory_fields):
+            # the first is always written (a restore looks for it); the rest at 0 restore as 0
+            if n == 0 or self.state[index] != 0.0:
+                counters[key] = kind(self.state[index])
         return LearningState(q=self.q.copy(), counters=counters)
 
     def save(self) -> bool:

@@ -65,6 +65,7 @@ from typing import IO
 import numpy as np
 
 from kobot.controller.behaviours import layout as behaviour_layout
+from kobot.controller.behaviours.algorithm_entry import memory_index
 from kobot.controller.behaviours.algorithms import algorithm
 from kobot.controller.behaviours.dispatch import algo_code, behaviour_step, uses_q_table
 from kobot.controller.behaviours.layout import (
@@ -197,7 +198,7 @@ class RobotController(BoardHealth, LearningKeeper):
         self.algo = algo.strip().lower()
         self.code = algo_code(self.algo)
         #: the registry's memory hook: (counter key, STATE_* index, type) of what it keeps
-        self._memory_fields = tuple((key, getattr(behaviour_layout, field), kind)
+        self._memory_fields = tuple((key, memory_index(behaviour_layout, field), kind)
                                     for key, field, kind in algorithm(self.algo).memory)
         _check_timing(max_failed_cycles, period_s, cycle_budget_s=cycle_budget_s,
                       link_grace_s=link_grace_s, save_retry_s=save_retry_s,

@@ -271,3 +271,45 @@ def test_lba_remembers_where_the_cue_was_across_a_restart(tmp_path):
     again = make_controller(swarm, algo="lba", params=params, store=store())
     assert again.state[STATE_LBA_LM] == 2.0
     assert (again.state[STATE_LBA_ALONG_M], again.state[STATE_LBA_ACROSS_M]) == (0.64, -0.45)
+
+
+def test_lba_keeps_each_landmarks_vector_and_hit_count_across_a_restart(tmp_path):
+    """The reference simulator's LBA (lba_vector_per_landmark) learns one vector per landmark
+    and counts the returns from each that hit a wall, never reset: a restart of the controller
+    keeps them all, as it keeps a Q-table, and a landmark never learnt stays unknown."""
+    import json
+
+    from kobot.controller.behaviours.layout import (
+        STATE_LBA_HITS,
+        STATE_LBA_KNOWN,
+        STATE_LBA_VEC_ACROSS_M,
+        STATE_LBA_VEC_ALONG_M,
+    )
+    from kobot.controller.persistence import StateStore
+    from kobot.controller.robot import learning_layout
+
+    swarm = EmulatedSwarm(1, emulator_world_config(), seed=9)
+    params = BehaviourParams.for_robot(lba_vector_per_landmark=1.0, lba_drive_straight=1.0,
+                                       lba_forget_after_hits=4.0)
+    path = tmp_path / "lba.json"
+
+    def store():
+        return StateStore(path, (1, 1), layout=learning_layout("lba", params))
+
+    first = make_controller(swarm, algo="lba", params=params, store=store())
+    learnt = {1: (0.52, 0.31, 2.0), 4: (1.25, -0.2, 0.0), 5: (0.0, 0.0, 3.0)}
+    for k, (along, across, hits) in learnt.items():
+        first.state[STATE_LBA_KNOWN + k] = 0.0 if k == 5 else 1.0  # 5: forgotten, hits kept
+        first.state[STATE_LBA_VEC_ALONG_M + k] = along
+        first.state[STATE_LBA_VEC_ACROSS_M + k] = across
+        first.state[STATE_LBA_HITS + k] = hits
+    first.shutdown()
+    saved = json.loads(path.read_text())
+    assert "lba_vector_1_along_m" in json.dumps(saved)
+    again = make_controller(swarm, algo="lba", params=params, store=store())
+    for k in range(6):
+        along, across, hits = learnt.get(k, (0.0, 0.0, 0.0))
+        assert again.state[STATE_LBA_KNOWN + k] == (1.0 if k in (1, 4) else 0.0)
+        assert again.state[STATE_LBA_VEC_ALONG_M + k] == along
+        assert again.state[STATE_LBA_VEC_ACROSS_M + k] == across
+        assert again.state[STATE_LBA_HITS + k] == hits

@@ -35,8 +35,16 @@ class Algorithm:
     #: the thesis' expected order of final NAS (0 best; None: not ranked in the thesis)
     thesis_rank: int | None
     #: what it learns besides a Q-table, kept in its state file: (counter key in the state file,
-    #: the STATE_* field of the behaviour state holding it, int or float). The robot loop saves,
-    #: restores and counts changes of these with no per-algorithm code.
+    #: the STATE_* field of the behaviour state holding it, "STATE_X+k" for the k-th of a block,
+    #: int or float). The robot loop saves, restores and counts changes of these with no
+    #: per-algorithm code; a field at 0 after the first is left out of the file (0 on restore).
     memory: tuple[tuple[str, str, type], ...] = ()
     #: the layout string of a saved state without a Q-table (a table learnt otherwise is refused)
     memory_layout: str = ""
+
+
+def memory_index(layout, field: str) -> int:
+    """The behaviour-state index a memory entry names: "STATE_X" or "STATE_X+k" (layout: the
+    module holding the STATE_* constants)."""
+    name, _, offset = field.partition("+")
+    return int(getattr(layout, name.strip())) + (int(offset) if offset else 0)

@@ -87,7 +87,14 @@ ALGORITHM = Algorithm(
     line_style="-.", colour="tab:purple", thesis_rank=None,
     memory=(("lba_landmark", "STATE_LBA_LM", int),
             ("lba_along_m", "STATE_LBA_ALONG_M", float),
-            ("lba_across_m", "STATE_LBA_ACROSS_M", float)),
+            ("lba_across_m", "STATE_LBA_ACROSS_M", float),
+            # lba_vector_per_landmark: each landmark's vector and its hit count (never reset)
+            *((f"lba_vector_{k}_{name}", f"{field}+{k}", kind)
+              for k in range(LBA_MAX_LANDMARKS)
+              for name, field, kind in (("known", "STATE_LBA_KNOWN", int),
+                                        ("along_m", "STATE_LBA_VEC_ALONG_M", float),
+                                        ("across_m", "STATE_LBA_VEC_ACROSS_M", float),
+                                        ("hits", "STATE_LBA_HITS", int)))),
     memory_layout="lba landmark memory")
 
 AIMED_NOW = 2.0  # STATE_LBA_AIMED on the step of the aim itself
