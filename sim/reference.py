@@ -181,7 +181,10 @@ def render_markdown(t: dict) -> str:
          "run and over its last half; per side the median over runs with its bootstrap 95 % "
          f"interval ({t['bootstrap']['n']} resamples, seed {t['bootstrap']['seed']}); "
          "*ours − ref* is the difference of medians with its bootstrap interval. A row agrees "
-         f"when that interval contains 0 or lies within ±{tol:g}."), "", "## Settings", "",
+         f"when that interval contains 0 or lies within ±{tol:g}."), "",
+         ("What the rows say about the rules (the rules found by them, the rows that still differ "
+          "and why) is written by hand in [NOTES.md](NOTES.md); the rule table is "
+          "docs/design/fidelity.md."), "", "## Settings", "",
          "| setting | commit | params | arena, robots, cue | length | reference runs (failed) | profile (ours), trials | reference CPU |",
          "|---|---|---|---|---|---|---|---|"]
     for v in t["settings"]:
