@@ -32,7 +32,12 @@ not fill the buffer where the kernel would drop a partner's table with it. Befor
 datagram must have the right size (exactly one table of the expected shape), magic and
 version; datagrams beyond ``RATE_PER_SOURCE_PER_S`` (burst ``RATE_BURST``) from one source
 address (whatever its port) are dropped (``rate_limited``), and all sources together get at
-most ``MACS_PER_S`` MACs (burst ``MAC_BURST``, ``over_budget``); the kernel's own drops on a full receive buffer are read from
+most ``MACS_PER_S`` MACs (burst ``MAC_BURST``, ``over_budget``). Addresses that sent a datagram
+which verified within ``SENDER_TTL_S`` (the swarm's robots, once heard) draw on a budget of their
+own of the same size, so a flood of forged datagrams from many addresses, each under its
+per-address rate, spends the budget of the unknown and cannot starve a partner already heard
+(only a first contact competes with such a flood; a flood that forges a partner's own address
+shares that address' bucket with it). The kernel's own drops on a full receive buffer are read from
 ``SO_RXQ_OVFL`` (``ReceiveStats.kernel_drops``). Per-sender state (last sequence, latest table)
 is kept for at most ``MAX_SENDERS`` robots, least recently heard evicted first (RnB robot IDs
 are 0..254, so a swarm never needs more); per-source rate state for ``MAX_SOURCES`` addresses.
@@ -116,6 +121,11 @@ class SendStats:
 
 
 
+def _address(source):
+    """The address of a source: an (address, port) pair counts by its address alone."""
+    return source[0] if isinstance(source, tuple) else source
+
+
 @dataclass
 class _Sender:
     last_sequence: int
@@ -147,6 +157,9 @@ class QTableReceiver:
         self._limiter = RateLimiter(RATE_PER_SOURCE_PER_S, RATE_BURST, max_sources=MAX_SOURCES,
                                     clock=clock)
         self._macs = RateLimiter(MACS_PER_S, MAC_BURST, max_sources=1, clock=clock)
+        # addresses whose datagrams verified lately, and the MAC budget they share
+        self._proven: OrderedDict[str, float] = OrderedDict()
+        self._proven_macs = RateLimiter(MACS_PER_S, MAC_BURST, max_sources=1, clock=clock)
 
     @property
     def n_senders(self) -> int:
@@ -156,14 +169,31 @@ class QTableReceiver:
         """Token bucket per source *address* (a port is free to rotate: ``source`` may be an
         (address, port) pair, only the address counts) and the MAC budget of all sources
         together; checked before any cryptography."""
-        address = source[0] if isinstance(source, tuple) else source
+        address = _address(source)
         if not self._limiter.allow(address):
             self.stats.dropped["rate_limited"] += 1
             return False
-        if not self._macs.allow("all"):
+        budget = self._proven_macs if self._is_proven(address) else self._macs
+        if not budget.allow("all"):
             self.stats.dropped["over_budget"] += 1
             return False
         return True
+
+    def _is_proven(self, address) -> bool:
+        heard = self._proven.get(address)
+        if heard is None:
+            return False
+        if self._clock() - heard > self.sender_ttl_s:
+            del self._proven[address]
+            return False
+        return True
+
+    def _prove(self, source, now: float) -> None:
+        address = _address(source)
+        self._proven[address] = now
+        self._proven.move_to_end(address)
+        if len(self._proven) > self.max_senders:
+            self._proven.popitem(last=False)
 
     def precheck(self, data: bytes) -> str | None:
         """What is wrong with a datagram by its size and first bytes alone (no MAC): a drop
@@ -207,8 +237,10 @@ class QTableReceiver:
             return None
         return sender
 
-    def accept(self, data: bytes) -> QTableMessage | None:
-        """The message if acceptable, else None with the reason counted. Never raises."""
+    def accept(self, data: bytes, source=None) -> QTableMessage | None:
+        """The message if acceptable, else None with the reason counted. Never raises. With
+        ``source`` (where it came from), an accepted message makes that address a known one
+        (its own MAC budget, see ``rate_ok``)."""
         now = self._clock()
         try:
             msg = decode_message(self._key, data, self.expected_shape)
@@ -233,6 +265,8 @@ class QTableReceiver:
         else:
             sender.last_sequence, sender.accepted_at, sender.latest = msg.sequence, now, msg
             self._senders.move_to_end(msg.robot_id)
+        if source is not None:
+            self._prove(source, now)
         self.stats.accepted += 1
         return msg
 
@@ -416,7 +450,7 @@ class QTableLink:
                 continue
             if not self.receiver.rate_ok(addr):
                 continue
-            msg = self.receiver.accept(data)
+            msg = self.receiver.accept(data, addr)
             if msg is not None:
                 accepted.append(msg)
         return accepted

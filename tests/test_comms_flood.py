@@ -215,3 +215,41 @@ def test_the_flood_benchmark_prints_what_got_through():
     assert q["tables_sent"] == 10 and q["tables_accepted"] >= 9
     assert q["macs_on_forgeries"] <= comms.RATE_BURST + 3 * comms.RATE_PER_SOURCE_PER_S
     assert all(v is not None for v in s["ack_s"].values()), s
+
+
+def _forged_flood_cycle(rx, n, cycle):
+    """n datagrams of the right shape under another key, each from its own address: every one
+    is under its address' rate, so only the MAC can tell it from a partner's."""
+    forged = encode_message(bytes(range(1, 33)), 7, 1000 + cycle, table())
+    for k in range(n):
+        source = (f"10.1.{(cycle * n + k) // 250 % 250}.{(cycle * n + k) % 250 + 1}", 4000)
+        if rx.rate_ok(source):
+            rx.accept(forged, source)
+
+
+def test_a_forged_flood_from_many_addresses_starves_no_partner_already_heard():
+    clock = Clock()
+    rx = QTableReceiver(KEY, 2, expected_shape=(7, 6), clock=clock)
+    partner = ("10.0.0.1", 5000)
+    assert rx.rate_ok(partner) and rx.accept(encode_message(KEY, 1, 10, table()), partner)
+    heard = 0
+    for cycle in range(50):            # 5 s at 10 Hz, 2000 forged datagrams per second
+        clock.t += 0.1
+        _forged_flood_cycle(rx, 200, cycle)
+        if rx.rate_ok(partner) and rx.accept(encode_message(KEY, 1, 11 + cycle, table()), partner):
+            heard += 1
+    assert heard == 50                 # before: the flood spent the one MAC budget first, 0 heard
+    dropped = rx.stats.dropped
+    assert dropped["bad_mac"] + dropped["over_budget"] == 50 * 200
+    assert dropped["bad_mac"] <= comms.MAC_BURST + comms.MACS_PER_S * 5.0   # the unknown's budget
+
+
+def test_a_partner_silent_for_longer_than_the_sender_ttl_is_a_first_contact_again():
+    clock = Clock()
+    rx = QTableReceiver(KEY, 2, expected_shape=(7, 6), clock=clock)
+    partner = ("10.0.0.1", 5000)
+    assert rx.rate_ok(partner) and rx.accept(encode_message(KEY, 1, 10, table()), partner)
+    clock.t += comms.SENDER_TTL_S + 1.0
+    _forged_flood_cycle(rx, 200, 0)    # the unknown's budget is spent ...
+    assert not rx.rate_ok(partner)     # ... and the partner, forgotten, shares it
+    assert rx.stats.dropped["over_budget"] >= 1
