@@ -47,7 +47,11 @@ def test_two_images_hear_each_others_ir_bursts():
     from kobot.protocol.transport import SMBusTransport
     swarm = EmulatedSwarm(2, seed=3, boards="elf",
                           poses=[(0.6, 1.4, 0.0), (0.72, 1.4, math.pi)])
-    for _ in range(25):  # 0.5 s: several IR frames (8 slots of 16 ms)
+    # 0.8 s: six IR frames (8 slots of 16 ms). The envelope reaches the other image one tick
+    # (20 ms) late, so in some frames a robot's slot starts while the other's burst is still
+    # arriving and its burst is deferred (a busy channel): with these IDs two of the first four
+    # frames can go so, depending on sub-millisecond phases of the images' main loops
+    for _ in range(40):
         swarm.step()
     a, b = swarm.robots
     seen_by_a = RnbClient(SMBusTransport(a.bus)).read_telemetry().robot_id_seen

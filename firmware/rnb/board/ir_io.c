@@ -203,6 +203,11 @@ int ir_io_next_edge(ir_edge_t *e)
     return 1;
 }
 
+int ir_io_edges_queued(void)
+{
+    return edge_tail != edge_head;
+}
+
 uint32_t ir_io_lost_edges(void)
 {
     return edges_lost;

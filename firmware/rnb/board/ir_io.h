@@ -31,6 +31,8 @@ typedef struct {
 
 /* Next queued receiver edge: 1 and *e filled, or 0 when the queue is empty. */
 int ir_io_next_edge(ir_edge_t *e);
+/* 1 while edges wait in the queue (for a main loop that sleeps: check with interrupts off). */
+int ir_io_edges_queued(void);
 /* Edges lost because the main loop fell behind (queue full). */
 uint32_t ir_io_lost_edges(void);
 

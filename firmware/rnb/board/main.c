@@ -9,6 +9,9 @@
  * telemetry update and the publish then need no masking at all (kobot_regfile.h). The only
  * masked section left is the slave driver's 1 ms poll (a few register reads).
  *
+ * Sleep: after a pass the loop sleeps (WFI) until the next interrupt when the core has nothing
+ * due for longer than a SysTick period (rnb_app_quiet_us, sleep_if_quiet; README "Main loop").
+ *
  * Watchdog: fed once per completed scan, after the register file was published, and once per
  * sensor brought up at boot (rnb_tof_boot), nowhere else (not in delays, not at the loop top):
  * a loop that spins without finishing scans, or a delay that never ends, is reset. The scan
@@ -58,6 +61,22 @@ void I2C1_EV_IRQHandler(void);
 void I2C1_EV_IRQHandler(void) { i2c_slave_event_irq(&i2c, stm32f1_millis()); }
 void I2C1_ER_IRQHandler(void);
 void I2C1_ER_IRQHandler(void) { i2c_slave_error_irq(&i2c, stm32f1_millis()); }
+
+/* Nothing due before the next SysTick (the ring waits for its next poll or refresh, the IR side
+ * for its next ID slot, no decoder mid-frame, no data frame queued): sleep until an interrupt.
+ * The tick (1 ms) comes before anything due, so every action runs at the pass it ran at with a
+ * spinning loop; edges, the Pi's transactions and the emitter's units wake the loop by
+ * interrupt. The check runs with PRIMASK set: an interrupt that becomes pending after it still
+ * ends the WFI (taken at irq_restore). */
+static void sleep_if_quiet(void)
+{
+    if (rnb_app_quiet_us(&app, ir_io_now_us()) <= RNB_APP_SLEEP_MIN_US)
+        return;
+    uint32_t primask = irq_save();
+    if (!ir_io_edges_queued() && !kobot_regfile_service_due(&app.rf))
+        __asm volatile("wfi");
+    irq_restore(primask);
+}
 
 /* The map's reset_cause enum follows stm32f1_system's order, so the cause passes as is. */
 _Static_assert((int)RNB_RESET_CAUSE_UNKNOWN == (int)STM32F1_RESET_UNKNOWN &&
@@ -138,5 +157,7 @@ int main(void)
             (void)i2c_slave_poll(&i2c, ms_now);
             slave_unlock();
         }
+
+        sleep_if_quiet();
     }
 }

@@ -101,6 +101,15 @@ static void blank_id_decoders(rnb_app_t *app, uint32_t until_us)
         rnb_ir_rx_blank(&app->rx[k], until_us);
 }
 
+/* now_us is before until_us + the blanking guard (and not more than a second before: the
+ * test stays right through the 32-bit clock's wrap, where a signed difference flips after
+ * 35.8 minutes). */
+static int before_guard_end(uint32_t now_us, uint32_t until_us)
+{
+    uint32_t left = until_us + RNB_IR_BLANK_GUARD_US - now_us;
+    return left != 0u && left <= RNB_IR_BLANK_GUARD_US + 1000000u;
+}
+
 /* The data link's step: its frames' results, then its sender. */
 static int data_link_poll(rnb_app_t *app, uint32_t now_us, int id_busy)
 {
@@ -112,7 +121,7 @@ static int data_link_poll(rnb_app_t *app, uint32_t now_us, int id_busy)
     }
     /* The emitter finishes a burst within a unit T of its nominal end: a guard keeps a data
      * frame from being refused by a still-playing emitter. */
-    int id_on_air = (int32_t)(now_us - (app->burst_until_us + RNB_IR_BLANK_GUARD_US)) < 0;
+    int id_on_air = before_guard_end(now_us, app->burst_until_us);
     switch (rnb_link_poll_tx(l, now_us, id_busy, id_on_air, app->emitter_enable)) {
     case RNB_LINK_START:
         blank_id_decoders(app, l->tx.on_air_until_us + RNB_IR_BLANK_GUARD_US);
@@ -140,7 +149,7 @@ int rnb_app_ir_poll(rnb_app_t *app, uint32_t now_us)
     app->tx.enabled = app->emitter_enable;
     /* Own data frame on air: the ID schedule sees a busy channel and skips its slot. */
     /* ... and the same guard after a data frame, own or aborted, before an ID burst */
-    int data_recent = (int32_t)(now_us - (app->link.tx.on_air_until_us + RNB_IR_BLANK_GUARD_US)) < 0;
+    int data_recent = before_guard_end(now_us, app->link.tx.on_air_until_us);
     busy |= rnb_link_rx_busy(&app->link) || rnb_link_on_air(&app->link) || data_recent;
     if (!rnb_ir_tx_poll(&app->tx, now_us, busy))
         return RNB_APP_IR_NONE;
@@ -154,6 +163,35 @@ int rnb_app_ir_poll(rnb_app_t *app, uint32_t now_us)
     for (uint8_t k = 0; k < RNB_N_SECTORS; k++)
         rnb_ird_rx_blank(&app->link.rx[k], now_us + length + RNB_IR_BLANK_GUARD_US);
     return RNB_APP_IR_BURST;
+}
+
+uint32_t rnb_app_ir_quiet_us(const rnb_app_t *app, uint32_t now_us)
+{
+    for (uint8_t k = 0; k < RNB_N_SECTORS; k++) {
+        if (rnb_ir_rx_busy(&app->rx[k]) || app->rx[k].pending_id >= 0)
+            return 0;
+        if (rnb_ird_rx_busy(&app->link.rx[k]) || app->link.rx[k].result != RNB_IRD_NONE)
+            return 0;
+    }
+    const rnb_ird_tx_t *dtx = &app->link.tx;
+    if (dtx->n_queued || dtx->state != RNB_IRD_TX_IDLE)
+        return 0;
+    if (before_guard_end(now_us, dtx->on_air_until_us) || before_guard_end(now_us, app->burst_until_us))
+        return 0;
+    if (!app->emitter_enable)
+        return UINT32_MAX;
+    return rnb_ir_tx_quiet_us(&app->tx, now_us);
+}
+
+uint32_t rnb_app_quiet_us(const rnb_app_t *app, uint32_t now_us)
+{
+    uint32_t quiet = rnb_app_ir_quiet_us(app, now_us);
+    if (app->tof) {
+        uint32_t ring = rnb_tof_quiet_us(app->tof, now_us);
+        if (ring < quiet)
+            quiet = ring;
+    }
+    return quiet;
 }
 
 const uint8_t *rnb_app_data_frame(const rnb_app_t *app, uint8_t *len)

@@ -12,6 +12,7 @@
  *                                           rnb_app_data_frame() (rnb_ird_units); RNB_APP_IR_ABORT:
  *                                           stop the data frame on air
  *   - after each full ring refresh:          rnb_app_scan_done(), then rnb_app_tick(ms since last)
+ *   - between passes it may sleep until an interrupt while rnb_app_quiet_us() > RNB_APP_SLEEP_MIN_US
  * One tick per scan: the telemetry seq counts scans, and the heartbeat is checked at scan rate.
  */
 #ifndef RNB_APP_H
@@ -62,6 +63,22 @@ enum { RNB_APP_IR_NONE = 0, RNB_APP_IR_BURST = 1, RNB_APP_IR_DATA = 2, RNB_APP_I
 /* Runs the decoders' time-outs and the emission schedules (ID bursts and data frames); returns
  * what the emitter must do now (RNB_APP_IR_*). */
 int rnb_app_ir_poll(rnb_app_t *app, uint32_t now_us);
+
+/* Microseconds from now_us during which rnb_app_ir_poll has nothing to do unless an edge
+ * arrives (0: poll as often as possible): no decoder inside a burst or frame or holding a
+ * result, no data frame queued, sending or in its guard, no own ID burst in its guard; then
+ * the time to the next ID slot (UINT32_MAX with emission off). A board may sleep until an
+ * interrupt for that long; edges come by interrupt and wake it. */
+uint32_t rnb_app_ir_quiet_us(const rnb_app_t *app, uint32_t now_us);
+
+/* The shorter of rnb_app_ir_quiet_us and the ring's rnb_tof_quiet_us: how long the main loop
+ * has nothing to do but wait for an interrupt. */
+uint32_t rnb_app_quiet_us(const rnb_app_t *app, uint32_t now_us);
+
+/* A main loop sleeps (WFI) after a pass only while rnb_app_quiet_us exceeds this: the SysTick
+ * period (1 ms) plus a pass and the wake-up, so a tick always wakes it before anything is due
+ * and every action runs at the pass it ran at when the loop spun. */
+#define RNB_APP_SLEEP_MIN_US 1200u
 
 /* The data frame RNB_APP_IR_DATA starts: its bytes and length (play with rnb_ird_units). */
 const uint8_t *rnb_app_data_frame(const rnb_app_t *app, uint8_t *len);

@@ -269,3 +269,17 @@ int rnb_ir_tx_poll(rnb_ir_tx_t *tx, uint32_t now_us, int channel_busy)
     inc(&tx->bursts_sent);
     return 1;
 }
+
+uint32_t rnb_ir_tx_quiet_us(const rnb_ir_tx_t *tx, uint32_t now_us)
+{
+    /* rnb_ir_tx_poll's frame arithmetic, without moving the schedule */
+    uint32_t elapsed_frames = (now_us - tx->frame_start_us) / RNB_IR_FRAME_US;
+    uint32_t frame_start = tx->frame_start_us + elapsed_frames * RNB_IR_FRAME_US;
+    uint32_t frame = tx->frame + elapsed_frames;
+    uint32_t into_frame = now_us - frame_start;
+    if (elapsed_frames || !tx->sent_this_frame) {
+        uint32_t slot_start = (uint32_t)rnb_ir_slot(tx->id, frame) * RNB_IR_SLOT_US;
+        return into_frame >= slot_start ? 0u : slot_start - into_frame;
+    }
+    return RNB_IR_FRAME_US - into_frame + (uint32_t)rnb_ir_slot(tx->id, frame + 1u) * RNB_IR_SLOT_US;
+}

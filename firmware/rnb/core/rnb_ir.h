@@ -128,4 +128,8 @@ void rnb_ir_tx_init(rnb_ir_tx_t *tx, uint8_t id, uint32_t now_us);
  */
 int rnb_ir_tx_poll(rnb_ir_tx_t *tx, uint32_t now_us, int channel_busy);
 
+/* Microseconds from now_us until rnb_ir_tx_poll may next return 1 (0: its slot has begun and
+ * the burst of this frame is not sent yet), whatever emission is set to. */
+uint32_t rnb_ir_tx_quiet_us(const rnb_ir_tx_t *tx, uint32_t now_us);
+
 #endif /* RNB_IR_H */

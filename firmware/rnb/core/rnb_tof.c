@@ -207,3 +207,18 @@ int rnb_tof_step(rnb_tof_t *tof)
     tof->last_cycle_us = tof->hw->now_us(tof->hw->ctx) - tof->cycle_start_us;
     return 1;
 }
+
+static uint32_t left_of(uint32_t elapsed, uint32_t wait)
+{
+    return elapsed < wait ? wait - elapsed : 0u;
+}
+
+uint32_t rnb_tof_quiet_us(const rnb_tof_t *tof, uint32_t now)
+{
+    if (!tof->group_active) /* group 1 starts at once after group 0 */
+        return tof->group == 0 ? left_of(now - tof->cycle_start_us, tof->cycle_period_us) : 0u;
+    /* rnb_tof_step polls once both waits are over */
+    uint32_t measuring = left_of(now - tof->group_start_us, vl6180x_min_measurement_us(&tof->timing));
+    uint32_t interval = left_of(now - tof->last_poll_us, RNB_TOF_POLL_INTERVAL_US);
+    return measuring > interval ? measuring : interval;
+}

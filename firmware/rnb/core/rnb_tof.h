@@ -102,6 +102,11 @@ void rnb_tof_set_rate_hz(rnb_tof_t *tof, uint16_t rate_hz);
  */
 int rnb_tof_step(rnb_tof_t *tof);
 
+/* Microseconds from now until rnb_tof_step next has something to do (0: at once): the rest of
+ * the ring's period between refreshes, the shortest measurement time after a group started,
+ * the poll interval. For a main loop that sleeps until then. */
+uint32_t rnb_tof_quiet_us(const rnb_tof_t *tof, uint32_t now);
+
 /* Worst-case duration of one full ring refresh with the current timing (bus time included). */
 uint32_t rnb_tof_worst_case_cycle_us(const rnb_tof_t *tof);
 

@@ -191,12 +191,40 @@ uint8_t rnb_sim_pass(rnb_sim_t *s)
     return 1;
 }
 
+/* The first receiver edge after now (an interrupt on the board), if one is before `until`. */
+static uint32_t next_edge_before(rnb_sim_t *s, uint32_t now, uint32_t until)
+{
+    for (uint8_t k = 0; k < RNB_N_SECTORS; k++) {
+        rnb_sim_receiver_t *r = &s->rx[k];
+        pump(s, r, until);
+        if (r->next >= r->marks.n)
+            continue;
+        uint32_t edge = r->in_mark ? r->marks.end_us[r->next] : r->marks.start_us[r->next];
+        if ((int32_t)(edge - now) > 0 && (int32_t)(edge - until) < 0)
+            until = edge;
+    }
+    return until;
+}
+
+/* How long the loop waits after a pass: one pass of work, or asleep until the next SysTick
+ * (whole milliseconds of the bus clock) or receiver edge. */
+static uint32_t after_pass_us(rnb_sim_t *s)
+{
+    uint32_t now = s->bus.now_us;
+    if (!s->sleep_when_quiet || rnb_app_quiet_us(&s->app, now) <= RNB_APP_SLEEP_MIN_US)
+        return SIM_LOOP_US;
+    s->sleeps++;
+    uint32_t tick = now - now % 1000u + 1000u;
+    return next_edge_before(s, now, tick) - now;
+}
+
 uint32_t rnb_sim_run_us(rnb_sim_t *s, uint32_t us)
 {
     uint32_t end = s->bus.now_us + us, scans = 0;
     while ((int32_t)(end - s->bus.now_us) > 0) {
         scans += rnb_sim_pass(s);
-        fake_bus_advance(&s->bus, SIM_LOOP_US);
+        s->passes++;
+        fake_bus_advance(&s->bus, after_pass_us(s));
     }
     return scans;
 }

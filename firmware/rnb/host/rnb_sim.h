@@ -52,6 +52,11 @@ typedef struct {
      * sees it one unit T early or late (two symbols change: a CRC error) */
     uint32_t symbol_error_ppm;
     uint32_t symbol_errors;
+    /* the board's sleep (board/main.c): after a pass with rnb_app_quiet_us above
+     * RNB_APP_SLEEP_MIN_US the loop waits for the next interrupt (the 1 ms SysTick or a
+     * receiver edge) instead of its next pass; passes and sleeps are counted */
+    uint8_t sleep_when_quiet;
+    uint32_t passes, sleeps;
 } rnb_sim_t;
 
 /* Boots the board: sensors whose bit is set in dead_mask never answer. */

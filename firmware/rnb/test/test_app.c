@@ -219,8 +219,93 @@ static void the_identity_is_readable_before_the_first_scan(void)
     CHECK(fw[0] | fw[1] | fw[2]); /* never 0.0.0 */
 }
 
+/* One robot's scene run twice from the same seed, the main loop spinning and then sleeping
+ * whenever the core says nothing is due before the next tick (board/main.c): the same scans,
+ * the same bursts, the same robot heard, with most of the passes gone. */
+typedef struct {
+    uint32_t scans, bursts, passes, sleeps;
+    rnb_telemetry_t t;
+} scene_t;
+
+static scene_t run_scene(uint8_t sleep)
+{
+    rnb_sim_init(w, 0, 21);
+    w->sleep_when_quiet = sleep;
+    write_config(3, 200, 25);
+    for (uint8_t k = 0; k < 8; k++)
+        rnb_sim_set_target(w, k, 1, (uint8_t)(50 + 12 * k));
+    scene_t r = {0};
+    for (int i = 0; i < 6; i++) {
+        rnb_sim_hear(w, 2, 42, 5000u + 3000u * (uint32_t)i);
+        r.scans += rnb_sim_run_us(w, 128000);
+    }
+    r.bursts = w->bursts_emitted;
+    r.passes = w->passes;
+    r.sleeps = w->sleeps;
+    r.t = read_telemetry();
+    return r;
+}
+
+static void a_board_that_sleeps_when_quiet_scans_emits_and_hears_as_one_that_spins(void)
+{
+    scene_t spin = run_scene(0), sleep = run_scene(1);
+    CHECK_EQ(spin.sleeps, 0);
+    CHECK(sleep.sleeps > 0);
+    CHECK(sleep.passes * 2u < spin.passes);
+    CHECK_EQ(sleep.scans, spin.scans);
+    CHECK_EQ(sleep.bursts, spin.bursts);
+    CHECK(spin.bursts >= 5);
+    CHECK_EQ(spin.t.robot_id_seen[2], 42);
+    CHECK_EQ(sleep.t.robot_id_seen[2], 42);
+    CHECK(memcmp(spin.t.range, sleep.t.range, sizeof spin.t.range) == 0);
+    CHECK(memcmp(spin.t.sector_class, sleep.t.sector_class, sizeof spin.t.sector_class) == 0);
+}
+
+/* The IR side never lets the board sleep while a decoder is inside a burst or a data frame
+ * waits to go out; with emission off only the decoders keep it awake. */
+static void the_board_stays_awake_while_ir_needs_it(void)
+{
+    static rnb_app_t app;
+    rnb_app_init(&app, NULL, 0, 1000000u);
+    uint32_t now = 1000000u;
+    CHECK(rnb_app_ir_quiet_us(&app, now) == rnb_ir_tx_quiet_us(&app.tx, now));
+    rnb_app_ir_edge(&app, 3, now + 10u, 1); /* a mark begins: some robot's burst */
+    CHECK_EQ(rnb_app_ir_quiet_us(&app, now + 20u), 0);
+    CHECK_EQ(rnb_app_quiet_us(&app, now + 20u), 0);
+    rnb_app_init(&app, NULL, 0, now);
+    app.emitter_enable = 0;
+    CHECK_EQ(rnb_app_ir_quiet_us(&app, now), UINT32_MAX);
+    const uint8_t payload[4] = {1, 2, 3, 4};
+    rnb_ir_outbox_t o = {0};
+    o.ir_tx_send = 1;
+    o.ir_tx_seq = 7;
+    o.ir_tx_len = sizeof payload;
+    memcpy(o.ir_tx_payload, payload, sizeof payload);
+    rnb_link_outbox(&app.link, (const uint8_t *)&o, app.own_id);
+    CHECK_EQ(app.link.tx.n_queued, 1);
+    CHECK_EQ(rnb_app_ir_quiet_us(&app, now), 0);
+}
+
+/* A board that has sent no data frame keeps sending its ID after 35.8 minutes of uptime, when
+ * the microsecond clock passes 2^31: a signed "still within the guard after the last data
+ * frame" test read the frame of time 0 as just ended there, and every burst was deferred. */
+static void the_id_goes_out_after_the_microsecond_clock_passes_2_to_the_31(void)
+{
+    static rnb_app_t app;
+    uint32_t now = 0x80000000u + 5000u;
+    rnb_app_init(&app, NULL, 0, now);
+    uint32_t bursts = 0;
+    for (uint32_t t = 0; t < 3u * RNB_IR_FRAME_US; t += 100u)
+        bursts += rnb_app_ir_poll(&app, now + t) == RNB_APP_IR_BURST;
+    CHECK(bursts >= 2u);
+    CHECK_EQ(app.tx.bursts_deferred, 0);
+}
+
 void test_app_suite(void)
 {
+    a_board_that_sleeps_when_quiet_scans_emits_and_hears_as_one_that_spins();
+    the_board_stays_awake_while_ir_needs_it();
+    the_id_goes_out_after_the_microsecond_clock_passes_2_to_the_31();
     the_identity_is_readable_before_the_first_scan();
     every_scan_is_published_as_one_snapshot();
     a_robot_that_sends_its_id_is_told_from_an_obstacle();

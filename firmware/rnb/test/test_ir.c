@@ -244,8 +244,32 @@ static void the_schedule_survives_the_clock_wrap(void)
     CHECK_EQ(sent, 10);
 }
 
+/* The ID schedule's quiet time ends at the start of the robot's slot: polled one microsecond
+ * before it the schedule sends nothing, polled at it the burst goes out. */
+static void the_id_schedule_is_quiet_until_the_robots_slot(void)
+{
+    for (uint8_t id = 0; id < 20; id++) {
+        rnb_ir_tx_t tx;
+        rnb_ir_tx_init(&tx, id, 1000u + 777u * id);
+        uint32_t now = 1000u + 777u * id;
+        for (int burst = 0; burst < 6; burst++) {
+            uint32_t q = rnb_ir_tx_quiet_us(&tx, now);
+            if (q > 0) {
+                rnb_ir_tx_t early = tx;
+                CHECK_EQ(rnb_ir_tx_poll(&early, now + q - 1u, 0), 0);
+            }
+            now += q;
+            CHECK_EQ(rnb_ir_tx_quiet_us(&tx, now), 0);
+            CHECK_EQ(rnb_ir_tx_poll(&tx, now, 0), 1);
+            now += 1000u;
+            CHECK(rnb_ir_tx_quiet_us(&tx, now) > 0); /* sent: quiet until the next frame's slot */
+        }
+    }
+}
+
 void test_ir_suite(void)
 {
+    the_id_schedule_is_quiet_until_the_robots_slot();
     the_check_bits_catch_every_one_and_two_bit_error();
     a_burst_lasts_as_the_line_code_says();
     every_robot_id_decodes_through_a_distorting_receiver();

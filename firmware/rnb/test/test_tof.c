@@ -179,8 +179,51 @@ static void boot_feeds_the_watchdog_after_every_sensor(void)
     CHECK(feeds.longest_us * 4u < bus->now_us); /* not one feed for the whole boot */
 }
 
+/* The ring's quiet time (for a main loop that sleeps) ends when its step next acts: a step
+ * inside the quiet time touches neither the bus nor the schedule, and the step at its end
+ * does; whole ring refreshes run in the time they take when the loop never sleeps. */
+static void the_ring_is_quiet_exactly_until_its_next_step_acts(void)
+{
+    fake_bus_init(bus, 8);
+    for (uint8_t k = 0; k < 8; k++)
+        fake_set_target(bus, k, 1, (uint8_t)(40 + 15 * k));
+    rnb_tof_t tof;
+    rnb_tof_boot(&tof, &bus->hw, &timing);
+    rnb_tof_set_rate_hz(&tof, 25);
+    uint32_t quiet_steps = 0, acted_at_end = 0, ends = 0, cycles = 0;
+    uint32_t end = bus->now_us + 400000u;
+    while ((int32_t)(end - bus->now_us) > 0) {
+        uint32_t q = rnb_tof_quiet_us(&tof, bus->now_us);
+        if (q > 100u) {
+            /* a step inside the quiet time: nothing on the bus, the same schedule after it */
+            rnb_tof_t before = tof;
+            uint32_t n = bus->transactions;
+            CHECK_EQ(rnb_tof_step(&tof), 0);
+            CHECK_EQ(bus->transactions, n);
+            CHECK(memcmp(&before, &tof, sizeof tof) == 0);
+            quiet_steps++;
+            /* then asleep until the quiet time is over: that step does something */
+            fake_bus_advance(bus, q);
+            CHECK_EQ(rnb_tof_quiet_us(&tof, bus->now_us), 0);
+            rnb_tof_t at_end = tof;
+            n = bus->transactions;
+            cycles += (uint32_t)rnb_tof_step(&tof);
+            ends++;
+            if (bus->transactions != n || memcmp(&at_end, &tof, sizeof tof) != 0)
+                acted_at_end++;
+        } else {
+            cycles += (uint32_t)rnb_tof_step(&tof);
+        }
+        fake_bus_advance(bus, 100);
+    }
+    CHECK(quiet_steps > 20u);
+    CHECK_EQ(acted_at_end, ends);
+    CHECK(cycles >= 9u && cycles <= 11u); /* 25 Hz, as the spinning loop */
+}
+
 void test_tof_suite(void)
 {
+    the_ring_is_quiet_exactly_until_its_next_step_acts();
     boot_feeds_the_watchdog_after_every_sensor();
     boot_gives_each_sensor_its_own_address();
     a_dead_sensor_is_flagged_and_the_others_keep_working();
