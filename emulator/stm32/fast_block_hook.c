@@ -61,10 +61,23 @@ typedef struct {
     uc_reg_read_fn reg_read;
     const int32_t *dyn_kind; /* per halfword of flash: operand-dependent instruction kind */
     uint64_t mmio_fast;    /* reads answered here */
+    /* spin-wait bookkeeping of the status registers answered here (mmio.py _spin): the same
+     * rules, on the machine's pending/enabled bytes and one poll epoch with Python's */
+    uint64_t max_spin_tq;
+    uint64_t spins;        /* spin compressions made here */
+    const uint8_t *enabled;
+    uint32_t poll_epoch;   /* bumped whenever the polls are forgotten (here or in Python) */
+    uint32_t poll_live;    /* entries recorded here in the current epoch */
+    uint32_t spin_enabled; /* Machine.spin_compression */
+    uint32_t poll_overflow; /* a register read from more blocks than it has slots (inexact) */
 } kobot_clock_t;
 
 /* A published register value: v(t) = base + (t - t0) / div (div 0: constant), valid while
  * epoch matches the region's and t < valid_until. */
+#define POLL_SLOTS 8u
+#define REG_POLL 1u  /* a status register: its reads take part in spin detection */
+#define REG_HITS 2u  /* count the reads answered here, and OR their values (SR1's read side) */
+
 typedef struct {
     uint64_t valid_until;
     uint64_t t0;
@@ -72,7 +85,14 @@ typedef struct {
     uint32_t base;
     uint32_t mask;
     uint32_t epoch;
-    uint32_t pad;
+    uint32_t flags;
+    uint32_t hits;
+    uint32_t seen_or;
+    /* the last value read from each block in the current poll epoch (Python keeps the other
+     * registers' in a dict keyed by (block, address)) */
+    uint32_t slot_block[POLL_SLOTS];
+    uint32_t slot_value[POLL_SLOTS];
+    uint32_t slot_epoch[POLL_SLOTS];
 } reg_entry_t;
 
 typedef struct {
@@ -218,6 +238,56 @@ void kobot_unmask_hook(void *uc, uint64_t address, uint32_t size, void *user_dat
     }
 }
 
+/* mmio.py MmioBus._spin: no jump while an exception is pending that _best_pending would name
+ * (a system exception, or an enabled interrupt), never past the run's deadline (which is at or
+ * before the next event), at most max_spin_tq ahead; a jump forgets every poll. */
+static void spin(kobot_clock_t *s)
+{
+    for (uint32_t i = 2; i < s->n_pending; i++)
+        if (s->pending[i] && (i < 16u || s->enabled[i]))
+            return;
+    uint64_t target = s->deadline;
+    if (s->t < target && target <= s->t + s->max_spin_tq) {
+        s->spins++;
+        s->t = target;
+        s->poll_epoch++;
+        s->poll_live = 0;
+    }
+}
+
+/* A read of a status register from the current block (mmio.py MmioBus._reader): the same value
+ * read again from the same block since the polls were last forgotten is a spin. Returns 1 when
+ * it was one. Python calls it for the reads it answers itself. */
+uint32_t kobot_poll_note(kobot_clock_t *s, reg_entry_t *e, uint32_t v)
+{
+    if (!s->spin_enabled)
+        return 0;
+    uint32_t blk = s->cur_block, ep = s->poll_epoch, free_slot = POLL_SLOTS;
+    for (uint32_t i = 0; i < POLL_SLOTS; i++) {
+        if (e->slot_epoch[i] == ep) {
+            if (e->slot_block[i] != blk)
+                continue;
+            if (e->slot_value[i] == v) {
+                spin(s);
+                return 1;
+            }
+            e->slot_value[i] = v;
+            return 0;
+        }
+        if (free_slot == POLL_SLOTS)
+            free_slot = i;
+    }
+    if (free_slot == POLL_SLOTS) {
+        s->poll_overflow++;
+        free_slot = 0;
+    }
+    e->slot_epoch[free_slot] = ep;
+    e->slot_block[free_slot] = blk;
+    e->slot_value[free_slot] = v;
+    s->poll_live++;
+    return 0;
+}
+
 uint64_t kobot_mmio_read(void *uc, uint64_t offset, unsigned size, void *user_data)
 {
     kobot_region_t *r = (kobot_region_t *)user_data;
@@ -230,8 +300,15 @@ uint64_t kobot_mmio_read(void *uc, uint64_t offset, unsigned size, void *user_da
             uint32_t v = e->base;
             if (e->div)
                 v += (uint32_t)((s->t - e->t0) / e->div);
+            v &= e->mask;
             s->mmio_fast++;
-            return v & e->mask;
+            if (e->flags & REG_HITS) {
+                e->hits++;
+                e->seen_or |= v;
+            }
+            if (e->flags & REG_POLL)
+                (void)kobot_poll_note(s, e, v);
+            return v;
         }
     }
     return r->read(r->region, (uint32_t)offset, size);

@@ -1,5 +1,6 @@
 """Loads the C hot paths (fast_block_hook.c: the block hook with the cycle model, the divide and
-long-multiply hook, the unmasking hook, the MMIO trampolines with published register values),
+long-multiply hook, the unmasking hook, the MMIO trampolines with published register values and
+the spin-wait bookkeeping of the status registers they answer),
 compiling them on first use with the host C compiler into the user's cache; without a compiler
 the machine keeps Python hooks (same results, several times slower)."""
 
@@ -26,7 +27,10 @@ class ClockState(ctypes.Structure):
                 ("prev_end", _u32), ("prev_kind", _u32), ("pad0", _u32),
                 ("table", _vp), ("miss", _vp),
                 ("pending", _vp), ("n_pending", _u32), ("pad1", _u32),
-                ("reg_read", _vp), ("dyn_kind", _vp), ("mmio_fast", _u64)]
+                ("reg_read", _vp), ("dyn_kind", _vp), ("mmio_fast", _u64),
+                ("max_spin_tq", _u64), ("spins", _u64), ("enabled", _vp),
+                ("poll_epoch", _u32), ("poll_live", _u32), ("spin_enabled", _u32),
+                ("poll_overflow", _u32)]
 
 
 class BlockEntry(ctypes.Structure):
@@ -34,9 +38,15 @@ class BlockEntry(ctypes.Structure):
                 ("lines", _u8), ("end", _u8), ("first_wide", _u8), ("pad", _u16)]
 
 
+POLL_SLOTS = 8
+REG_POLL, REG_HITS = 1, 2  # fast_block_hook.c: spin bookkeeping in C; count and OR the reads
+
+
 class RegEntry(ctypes.Structure):
     _fields_ = [("valid_until", _u64), ("t0", _u64), ("div", _u64), ("base", _u32),
-                ("mask", _u32), ("epoch", _u32), ("pad", _u32)]
+                ("mask", _u32), ("epoch", _u32), ("flags", _u32), ("hits", _u32),
+                ("seen_or", _u32), ("slot_block", _u32 * POLL_SLOTS),
+                ("slot_value", _u32 * POLL_SLOTS), ("slot_epoch", _u32 * POLL_SLOTS)]
 
 
 class Region(ctypes.Structure):
@@ -82,4 +92,6 @@ def load():
     _lib = ctypes.CDLL(str(so))
     _lib.kobot_dynamic_extra.restype = _u32
     _lib.kobot_dynamic_extra.argtypes = [ctypes.c_int, _u32, _u32]
+    _lib.kobot_poll_note.restype = _u32
+    _lib.kobot_poll_note.argtypes = [_vp, _vp, _u32]
     return _lib

@@ -43,6 +43,7 @@ one at the n-th byte the peripheral moves.
 
 from __future__ import annotations
 
+from kobot.emulator.stm32.fasthook import REG_HITS, REG_POLL
 from kobot.emulator.stm32.gpio import Line
 from kobot.emulator.stm32.i2c_defs import (
     ACK,
@@ -70,6 +71,7 @@ from kobot.emulator.stm32.i2c_defs import (
 )
 from kobot.emulator.stm32.i2c_master import MasterSide
 from kobot.emulator.stm32.i2c_slave import SlaveSide
+from kobot.emulator.stm32.mmio import FOREVER
 from kobot.emulator.stm32.system import Periph
 
 __all__ = ["DEFAULT_READING", "INJECTIONS", "READINGS", "I2c", "Reading"]
@@ -77,11 +79,16 @@ __all__ = ["DEFAULT_READING", "INJECTIONS", "READINGS", "I2c", "Reading"]
 
 class I2c(SlaveSide, MasterSide, Periph):
     poll_regs = (0x00, 0x14, 0x18)
+    #: I2C2, the RnB's sensor bus, whose master driver polls SR1 (and CR1 for a STOP) tens of
+    #: thousands of times a second: the C trampoline answers them from the model's current
+    #: values (``attach_c_regs``), with the spin bookkeeping in C as well (fast_block_hook.c)
+    C_REGS = ((0x00, REG_POLL), (0x14, REG_POLL | REG_HITS))
 
     def __init__(self, m, rcc, n: int, clock, port, scl: int, sda: int, irq_ev: int,
                  irq_er: int) -> None:
         super().__init__(m, rcc)
         self.n = n
+        self.c_regs = self.C_REGS if n == 2 else None
         self.clock = clock
         self.port = port
         self.scl_pin, self.sda_pin = scl, sda
@@ -98,7 +105,7 @@ class I2c(SlaveSide, MasterSide, Periph):
         self.busy_stuck = False
         self.injected: list[tuple[int, str, str]] = []  # (time, kind, mode at injection)
         self._inject_at: dict[int, str] = {}
-        self.after_sr1_read = None  # called once right after the next SR1 read (a test hook)
+        self.after_sr1_read = None
         self.bytes_moved = 0
         self._es096_seen: list[str] = []
         self.scl.listeners.append(lambda lv: self._line_seen("SCL", lv))
@@ -109,8 +116,83 @@ class I2c(SlaveSide, MasterSide, Periph):
         self.master_log: list[tuple[int, str]] = []
         self.reset("power_on")
 
+    # ---------------------------------------------------------------- SR1 and CR1 in C
+    # The model keeps SR1 and CR1 in _sr1/_cr1; every change goes through the properties, which
+    # publish the value to the trampoline's entries while the peripheral is clocked and no
+    # test hook waits for an SR1 read. A read answered in C is counted there (hits, with the
+    # OR of the values seen) and its side effects on the clear sequences (RM0008 26.6.6: SR1
+    # then SR2 clears ADDR, SR1 then DR/CR1 clears SB, BTF, STOPF) are applied before the
+    # model's next register access; only register accesses consult them.
+    _sr1 = _cr1 = 0
+    _sr1_e = _cr1_e = _c_region = None
+    _c_hits_seen = 0
+    _hook = None
+
+    def attach_c_regs(self, entries, region) -> None:
+        self._sr1_e, self._cr1_e, self._c_region = entries[0x14], entries[0x00], region
+        for e in (self._sr1_e, self._cr1_e):
+            e.valid_until, e.div, e.mask = FOREVER, 0, 0xFFFFFFFF
+        self._c_hits_seen = self._sr1_e.hits
+        self._c_publish()
+
+    def _c_epoch(self) -> int:
+        return self._c_region.epoch if self._hook is None and self.clocked() else 0
+
+    def _c_publish(self) -> None:
+        if self._c_region is not None:
+            ep = self._c_epoch()
+            self._sr1_e.base, self._sr1_e.epoch = self._sr1, ep
+            self._cr1_e.base, self._cr1_e.epoch = self._cr1, ep
+
+    def _c_sync(self) -> None:
+        """The SR1 reads the trampoline answered since the last register access."""
+        e = self._sr1_e
+        hits = e.hits
+        if hits != self._c_hits_seen:
+            self._c_hits_seen = hits
+            self._sr1_read = True
+            self._sr1_since_sr2 = True
+            if e.seen_or & ADDR:
+                self._addr_sr1_read = True
+            e.seen_or = 0
+
+    @property
+    def sr1(self) -> int:
+        return self._sr1
+
+    @sr1.setter
+    def sr1(self, v: int) -> None:
+        self._sr1 = v
+        e = self._sr1_e
+        if e is not None:
+            e.base, e.epoch = v, self._c_epoch()
+
+    @property
+    def cr1(self) -> int:
+        return self._cr1
+
+    @cr1.setter
+    def cr1(self, v: int) -> None:
+        self._cr1 = v
+        e = self._cr1_e
+        if e is not None:
+            e.base, e.epoch = v, self._c_epoch()
+
+    @property
+    def after_sr1_read(self):
+        """Called once right after the next SR1 read (a test hook)."""
+        return self._hook
+
+    @after_sr1_read.setter
+    def after_sr1_read(self, fn) -> None:
+        self._hook = fn
+        self._c_publish()
+
     # ---------------------------------------------------------------- state
     def reset(self, cause: str) -> None:
+        if self._sr1_e is not None:  # reads before the reset: their flags go with it
+            self._c_hits_seen = self._sr1_e.hits
+            self._sr1_e.seen_or = 0
         self.cr1 = self.cr2 = self.oar1 = self.oar2 = 0
         self.sr1 = self.sr2 = 0
         self.ccr = 0
@@ -291,6 +373,10 @@ class I2c(SlaveSide, MasterSide, Periph):
 
     # ---------------------------------------------------------------- registers
     def read32(self, off: int) -> int:
+        if self._sr1_e is not None:
+            self._c_sync()
+            if off == 0x14 or off == 0x00:
+                self._c_publish()  # after an invalidation: answered in C again from now
         if off == 0x00:
             return self.cr1
         if off == 0x04:
@@ -347,6 +433,8 @@ class I2c(SlaveSide, MasterSide, Periph):
         return 0
 
     def write32(self, off: int, v: int) -> None:
+        if self._sr1_e is not None:
+            self._c_sync()
         if off == 0x00:
             self._write_cr1(v)
         elif off == 0x04:

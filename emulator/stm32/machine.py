@@ -126,9 +126,12 @@ class Machine(ExceptionModel, MmioBus):
         self._stop_reason = None
         self._polls: dict = {}
         self._last_write: dict = {}
+        self._c_poll_entries: dict = {}  # region -> {offset: C entry address} (mmio.py)
+        self._st_addr = ctypes.addressof(self._st)
+        self._st.poll_epoch = self._poll_ep = 1  # the C poll slots start at epoch 0: empty
         self.spin_compression = True
         self.max_spin_tq = TQ_HZ // 40_000  # 25 us
-        self.spins = 0
+        self._py_spins = 0
         self.peripherals: list = []
         self._regions: list[tuple[int, int, object]] = []
         self._region_rd: list = []
@@ -148,6 +151,8 @@ class Machine(ExceptionModel, MmioBus):
         self._st.pending = ctypes.addressof(self._pending_view)
         self._st.n_pending = len(self.pending)
         self.enabled = bytearray(16 + N_IRQ)
+        self._enabled_view = (ctypes.c_uint8 * len(self.enabled)).from_buffer(self.enabled)
+        self._st.enabled = ctypes.addressof(self._enabled_view)
         self.level = bytearray(16 + N_IRQ)
         self.prio = bytearray(16 + N_IRQ)    # raw 8-bit priority fields
         self.prigroup = 0
@@ -480,7 +485,7 @@ class Machine(ExceptionModel, MmioBus):
                 # code that sleeps between two reads of a status register is not spinning on
                 # it: the LLC's 1 ms slave poll read SR1 as a "spin" and jumped up to 25 us
                 # with the I2C interrupts masked, a stretch the BCM2835 master mishandles
-                self._polls.clear()
+                self._clear_polls()
             elif reason == "fault":
                 self._fault(pc)
                 pc = self.rr(A.UC_ARM_REG_PC)

@@ -12,7 +12,14 @@ from unicorn import UcError
 from unicorn.unicorn_py3 import unicorn as U
 
 from kobot.emulator.stm32.cortex import N_IRQ
-from kobot.emulator.stm32.fasthook import PY_READ_FN, PY_WRITE_FN, RegEntry, Region, ScsState
+from kobot.emulator.stm32.fasthook import (
+    PY_READ_FN,
+    PY_WRITE_FN,
+    REG_POLL,
+    RegEntry,
+    Region,
+    ScsState,
+)
 
 FOREVER = (1 << 64) - 1
 
@@ -40,14 +47,28 @@ class MmioBus:
         if getattr(periph, "c_scs", False):
             self._map_scs(base, size, periph, region)
             return
-        self._map_c(base, size, region, rd, wr, getattr(periph, "publishes", False))
+        c_regs = dict(getattr(periph, "c_regs", None) or ())
+        self._map_c(base, size, region, rd, wr, getattr(periph, "publishes", False) or bool(c_regs))
+        if c_regs:
+            r, regs = self._region_c[region]
+            entries = {}
+            for off, flags in c_regs.items():
+                e = regs[off >> 2]
+                e.flags = flags
+                entries[off] = e
+            self._c_poll_entries[region].update(  # the dict the region's reader holds
+                {off: ctypes.addressof(e) for off, e in entries.items() if c_regs[off] & REG_POLL})
+            periph.attach_c_regs(entries, r)
 
     def _reader(self, base: int, periph):
-        """The region's read callback: the model's read and the spin-wait check."""
+        """The region's read callback: the model's read and the spin-wait check (in C for the
+        registers the C trampoline answers too, see ``c_regs``: one bookkeeping per register)."""
         polls = getattr(periph, "poll_regs", ())
         publishes = getattr(periph, "publishes", False)
         st, read = self._st, periph.read
         masks = {1: 0xFF, 2: 0xFFFF, 4: 0xFFFFFFFF}
+        c_entries = self._c_poll_entries.setdefault(len(self._region_rd), {})
+        polls_d = self._polls
 
         def rd(uc, off, sz, _ud):
             if publishes:
@@ -57,11 +78,19 @@ class MmioBus:
             # before a known time) is not a poll: the C path answers the next reads of it
             # without a spin check, and so must this one
             if off in polls and self.spin_compression and not (publishes and self._published):
+                if st.poll_epoch != self._poll_ep:  # C forgot the polls (a spin it made)
+                    polls_d.clear()
+                    self._poll_ep = st.poll_epoch
+                e = c_entries.get(off)
+                if e is not None:
+                    self._lib.kobot_poll_note(self._st_addr, e, v)
+                    self._poll_ep = st.poll_epoch
+                    return v
                 key = (st.cur_block, base + off)
-                if self._polls.get(key) == v:
+                if polls_d.get(key) == v:
                     self._spin()
                 else:
-                    self._polls[key] = v
+                    polls_d[key] = v
             return v
         return rd
 
@@ -76,12 +105,17 @@ class MmioBus:
             write(off, sz, value)
             if check is not None and off & ~3 in watched:
                 check()
-            if self._polls and ends_spins:
+            if not ends_spins:
+                return
+            if st.poll_epoch != self._poll_ep:  # C forgot the polls (a spin it made)
+                self._polls.clear()
+                self._poll_ep = st.poll_epoch
+            if self._polls or st.poll_live:
                 # a write that repeats the last one from the same code (a watchdog feed in a
                 # delay loop) does not end a spin
                 key = (st.cur_block, base + off)
                 if self._last_write.get(key) != value:
-                    self._polls.clear()
+                    self._clear_polls()
                     self._last_write[key] = value
         return wr
 
@@ -228,6 +262,35 @@ class MmioBus:
         if nxt is not None:
             target = min(target, nxt)
         if self.t < target <= self.t + self.max_spin_tq:
-            self.spins += 1
+            self._py_spins += 1
             self.t = target
-            self._polls.clear()
+            self._clear_polls()
+
+    def _clear_polls(self) -> None:
+        """Forget every poll: Python's and those recorded in C (fast_block_hook.c)."""
+        self._polls.clear()
+        st = self._st
+        st.poll_epoch += 1
+        st.poll_live = 0
+        self._poll_ep = st.poll_epoch
+
+    @property
+    def spins(self) -> int:
+        """Spin-wait compressions made (by the Python and the C bookkeeping)."""
+        return self._py_spins + self._st.spins
+
+    @property
+    def max_spin_tq(self) -> int:
+        return self._st.max_spin_tq
+
+    @max_spin_tq.setter
+    def max_spin_tq(self, v: int) -> None:
+        self._st.max_spin_tq = v
+
+    @property
+    def spin_compression(self) -> bool:
+        return bool(self._st.spin_enabled)
+
+    @spin_compression.setter
+    def spin_compression(self, on: bool) -> None:
+        self._st.spin_enabled = 1 if on else 0
