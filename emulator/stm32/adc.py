@@ -236,7 +236,7 @@ class Adc(Periph):
                 part += 1
                 step = conv[(pos + 1 + part) % n_seq]
             count = 1 + full * n_seq + part
-            due = (pos + np.arange(count)) % n_seq
+            due = self._positions(n_seq, pos, count)  # (pos + k) % n_seq, k < count
             pos = (pos + count) % n_seq
             nxt += full * lap + acc + step
         else:
@@ -264,7 +264,8 @@ class Adc(Periph):
             ideal = self._ideal[seq_arr[due]]
             if self.noise_counts:
                 ideal = ideal + self._np_rng.normal(0.0, self.noise_counts, len(due))
-            values = np.clip(np.rint(ideal), 0, 4095).astype(np.uint16)
+            # rounded and clipped to the 12-bit range (np.clip's value, without its wrapper)
+            values = np.minimum(np.maximum(np.rint(ideal), 0.0), 4095.0).astype(np.uint16)
             self.dr = values[-1]
             self.sr |= 0x2  # EOC
             if dma is not None and dma.request_many(0, values):
@@ -272,6 +273,17 @@ class Adc(Periph):
         self.m.irq_level(18, bool(self.sr & 2 and self.cr1 & (1 << 5)))
 
     _timing_key = None
+    _tile = np.zeros(0, dtype=np.intp)
+
+    def _positions(self, n_seq: int, pos: int, count: int):
+        """Sequence positions (pos + k) % n_seq for k < count, as a view of a cached array."""
+        tile = self._tile
+        if len(tile) < pos + count or self._tile_n != n_seq:
+            tile = self._tile = np.arange(2 * (pos + count) + n_seq, dtype=np.intp) % n_seq
+            self._tile_n = n_seq
+        return tile[pos:pos + count]
+
+    _tile_n = 0
 
     def _sequence_timing(self):
         """The regular sequence, as a list and an array, and each conversion's duration (tq),

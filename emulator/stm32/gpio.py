@@ -125,11 +125,43 @@ class GpioPort(Periph):
         return 1 if mode else 0  # an open-drain output released with nothing outside: floats
 
     def idr(self) -> int:
-        level = self.level
+        """IDR: :meth:`level` of the 16 pins, inlined (the images read it every millisecond)."""
+        lines, inputs, af, odr, name = self.lines, self.inputs, self.af, self.odr, self.name
+        crl, crh = self.crl, self.crh
         v = 0
         for p in range(16):
-            if level(p):
-                v |= 1 << p
+            bit = 1 << p
+            line = lines.get(p)
+            if line is not None:
+                if line.level:
+                    v |= bit
+                continue
+            f = ((crl if p < 8 else crh) >> (4 * (p & 7))) & 0xF
+            mode, cnf = f & 3, f >> 2
+            if mode:  # an output: what the chip drives (_own_drive)
+                if cnf in (AF_PP, AF_OD):
+                    src = af.get(p)
+                    own = src.af_level(name, p) if src is not None else 0
+                else:
+                    own = odr >> p & 1
+                if cnf in (OUT_OD, AF_OD):
+                    if own == 0:
+                        continue
+                elif own:
+                    v |= bit
+                    continue
+                else:
+                    continue
+            elif cnf == IN_ANALOG:
+                continue
+            inp = inputs.get(p)
+            if inp is not None:
+                if inp.value:
+                    v |= bit
+            elif mode == 0 and cnf == IN_PULL:
+                v |= odr & bit
+            elif mode:
+                v |= bit
         return v
 
     # ---------------------------------------------------------------- registers
