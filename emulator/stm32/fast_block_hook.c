@@ -70,6 +70,11 @@ typedef struct {
     uint32_t poll_live;    /* entries recorded here in the current epoch */
     uint32_t spin_enabled; /* Machine.spin_compression */
     uint32_t poll_overflow; /* a register read from more blocks than it has slots (inexact) */
+    /* events that may run inside a run (machine.py _in_run_events): called when the deadline
+     * is reached before the run's end; 1 when they ran and the run goes on */
+    uint32_t (*events)(void);
+    uint64_t run_end;
+    uint64_t in_run_events; /* deadlines met without ending the run */
 } kobot_clock_t;
 
 /* A published register value: v(t) = base + (t - t0) / div (div 0: constant), valid while
@@ -124,6 +129,15 @@ static inline const block_entry_t *entry_for(kobot_clock_t *s, uint32_t a, uint3
 void kobot_block_hook(void *uc, uint64_t address, uint32_t size, void *user_data)
 {
     kobot_clock_t *s = (kobot_clock_t *)user_data;
+    if (s->t >= s->deadline && !s->stop_flag) {
+        /* the next event is due: the byte events of a peripheral run here when they can (no
+         * stop, no restart); anything else ends the run and the run loop takes it */
+        if (!(s->t < s->run_end && s->events && s->events())) {
+            s->stop(uc);
+            return;
+        }
+        s->in_run_events++;
+    }
     if (s->stop_flag || s->t >= s->deadline) {
         s->stop(uc);
         return;

@@ -30,7 +30,8 @@ class ClockState(ctypes.Structure):
                 ("reg_read", _vp), ("dyn_kind", _vp), ("mmio_fast", _u64),
                 ("max_spin_tq", _u64), ("spins", _u64), ("enabled", _vp),
                 ("poll_epoch", _u32), ("poll_live", _u32), ("spin_enabled", _u32),
-                ("poll_overflow", _u32)]
+                ("poll_overflow", _u32), ("events", _vp), ("run_end", _u64),
+                ("in_run_events", _u64)]
 
 
 class BlockEntry(ctypes.Structure):
@@ -62,6 +63,7 @@ class ScsState(ctypes.Structure):
 MISS_FN = ctypes.CFUNCTYPE(None, _u32, _u32)
 PY_READ_FN = ctypes.CFUNCTYPE(_u64, _u32, _u32, _u32)
 PY_WRITE_FN = ctypes.CFUNCTYPE(None, _u32, _u32, _u32, _u64)
+EVENTS_FN = ctypes.CFUNCTYPE(_u32)
 
 _lib = None
 _tried = False

@@ -39,7 +39,7 @@ class MasterSide:
     def _master_after(self, n_bytes: float, fn) -> None:
         if self._ev:
             self._ev.cancel()
-        self._ev = self.m.schedule(self.m.t + int(self._byte_tq() * n_bytes), fn)
+        self._ev = self.m.schedule(self.m.t + int(self._byte_tq() * n_bytes), fn, in_run=True)
 
     def _master_start(self) -> None:
         if self.busy_stuck or (self.sr2 & BUSY and self.mode != "master"):
@@ -163,7 +163,8 @@ class MasterSide:
                 self._start_after_stop = False
                 self._master_start()
         if self._stop_ev is None:
-            self._stop_ev = self.m.schedule(self.m.t + self._byte_tq() * 15 // 100, done)
+            self._stop_ev = self.m.schedule(self.m.t + self._byte_tq() * 15 // 100, done,
+                                            in_run=True)
 
     _stop_ev = None
     _start_after_stop = False

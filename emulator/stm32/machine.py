@@ -44,7 +44,14 @@ from kobot.emulator.stm32 import cycles as cyc
 from kobot.emulator.stm32 import fasthook
 from kobot.emulator.stm32.cortex import N_IRQ, TQ_HZ
 from kobot.emulator.stm32.exceptions import ExceptionModel
-from kobot.emulator.stm32.fasthook import MISS_FN, PY_READ_FN, PY_WRITE_FN, BlockEntry, ClockState
+from kobot.emulator.stm32.fasthook import (
+    EVENTS_FN,
+    MISS_FN,
+    PY_READ_FN,
+    PY_WRITE_FN,
+    BlockEntry,
+    ClockState,
+)
 from kobot.emulator.stm32.image import FLASH_BASE, FirmwareImage
 from kobot.emulator.stm32.mmio import FOREVER, MmioBus
 
@@ -56,10 +63,10 @@ SRAM_SIZE = 20 * 1024
 
 
 class Event:
-    __slots__ = ("cancelled", "fn", "t")
+    __slots__ = ("cancelled", "fn", "in_run", "t")
 
-    def __init__(self, t: int, fn) -> None:
-        self.t, self.fn, self.cancelled = t, fn, False
+    def __init__(self, t: int, fn, in_run: bool = False) -> None:
+        self.t, self.fn, self.cancelled, self.in_run = t, fn, False, in_run
 
     def cancel(self) -> None:
         self.cancelled = True
@@ -175,6 +182,8 @@ class Machine(ExceptionModel, MmioBus):
                 self._c_hook(UC_HOOK_CODE, lib.kobot_unmask_hook, a, a)
             self._py_read_cb = PY_READ_FN(self._py_read)
             self._py_write_cb = PY_WRITE_FN(self._py_write)
+            self._events_cb = EVENTS_FN(self._in_run_events)
+            self._st.events = ctypes.cast(self._events_cb, ctypes.c_void_p).value
             self.fast_hook = True
         else:
             uc.hook_add(UC_HOOK_BLOCK, self._on_block)
@@ -279,8 +288,11 @@ class Machine(ExceptionModel, MmioBus):
         return struct.unpack("<I", self.mem_read(addr, 4))[0]
 
     # ------------------------------------------------------------------ scheduler
-    def schedule(self, t: int, fn) -> Event:
-        ev = Event(max(t, self.t), fn)
+    def schedule(self, t: int, fn, in_run: bool = False) -> Event:
+        """Call ``fn`` at virtual time ``t``. ``in_run``: ``fn`` only changes peripheral state
+        (registers, flags, interrupt lines, other events), never the core's registers, so it
+        may run inside a run when its time comes (see :meth:`_in_run_events`)."""
+        ev = Event(max(t, self.t), fn, in_run)
         heapq.heappush(self._events, (ev.t, next(self._seq), ev))
         self.deadline = min(self.deadline, ev.t)
         return ev
@@ -303,6 +315,35 @@ class Machine(ExceptionModel, MmioBus):
             _, _, ev = heapq.heappop(ev_heap)
             if not ev.cancelled:
                 ev.fn()
+
+    def _in_run_events(self) -> int:
+        """The C block hook reached the deadline before the run's end: run the due events
+        here if they are all ``in_run`` ones and none asks for a look (an interrupt pending,
+        a check requested), then move the deadline on and let the run go on (1). Otherwise 0:
+        the run stops and the run loop does what it did at every deadline (the events left,
+        then exceptions). Either way the events run at the same time, in the same order."""
+        try:
+            st = self._st
+            heap = self._events
+            t = st.t
+            while heap and heap[0][0] <= t:
+                ev = heap[0][2]
+                if not ev.cancelled:
+                    if not ev.in_run:
+                        return 0
+                    heapq.heappop(heap)
+                    ev.fn()
+                    if st.stop_flag:
+                        return 0
+                else:
+                    heapq.heappop(heap)
+            nxt = self._next_event_t()
+            end = st.run_end
+            st.deadline = end if nxt is None or nxt > end else nxt
+            return 1 if st.t < st.deadline else 0
+        except BaseException as exc:  # noqa: BLE001 (re-raised after emu_start)
+            self._hook_failed(exc)
+            return 0
 
     def _next_event_t(self) -> int | None:
         ev_heap = self._events
@@ -434,6 +475,7 @@ class Machine(ExceptionModel, MmioBus):
         uch, start = uc._uch, U.uclib.uc_emu_start
         ev_heap = self._events
         self.invalidate()  # whatever the caller changed in the models since the last run
+        st.run_end = t_end
         while st.t < t_end:
             if ev_heap and ev_heap[0][0] <= st.t:
                 self._run_due_events()

@@ -144,7 +144,7 @@ class Vl6180x:
     def _start(self) -> None:
         self.regs[0x018] = 1
         self.regs[0x04D] = self.regs.get(0x04D, 0) & ~1  # busy: not ready
-        self._ev = self.m.schedule(self.m.t + self.measurement_tq(), self._done)
+        self._ev = self.m.schedule(self.m.t + self.measurement_tq(), self._done, in_run=True)
 
     def _done(self) -> None:
         self._ev = None
