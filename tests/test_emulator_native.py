@@ -169,6 +169,18 @@ def test_a_checkout_builds_the_library_at_first_use_into_the_cache(monkeypatch, 
     assert native.library_path() == lib and lib.stat().st_mtime_ns == mtime
 
 
+def test_a_toolchain_that_refuses_the_fast_flags_still_builds_the_boards(monkeypatch, tmp_path):
+    """The library is built with link-time optimisation first; a compiler that refuses those
+    flags (no LTO plugin) builds it with the plain ones, so the emulator still runs."""
+    monkeypatch.setenv("KOBOT_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(native, "_LIB", None)
+    monkeypatch.setattr(native, "_packaged", lambda: None)
+    monkeypatch.setattr(native, "FAST_CFLAGS", ["-fno-such-flag-kobot"])
+    lib = native.library_path()
+    assert lib.is_file() and lib.parent.parent == tmp_path
+    assert native.load().kb_abi_version() == native.ABI_VERSION
+
+
 def test_a_floor_noise_burst_widens_the_raw_readings_the_core_averages():
     import statistics
 
