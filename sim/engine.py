@@ -43,13 +43,14 @@ from kobot.controller.behaviours.layout import (
 from kobot.controller.behaviours.params import BehaviourParams
 from kobot.controller.behaviours.state import new_state
 from kobot.controller.jit import hot_jitable
+from kobot.sim import draws as D
 from kobot.sim import exchange
 from kobot.sim import irshare as IR
 from kobot.sim.exchange import share, share_at_meetings, share_on_cue, share_q_tables
 from kobot.world import engine as W
 from kobot.world.config import P_UNWRAPPED_AIM_HEADINGS, WorldConfig
 
-# the float arrays one chunk of random draws may take, so 1000 trials x 20 robots stay small
+# the IR link's uniforms one chunk may take (ir_rand), so 1000 trials x 20 robots stay small
 _CHUNK_FLOATS = 4_000_000
 _MAX_CHUNK_STEPS = 512
 
@@ -204,23 +205,30 @@ def observe(o, wt, i, t_s, dt_s):
 
 def run_steps(algo, wparams, bparams, world, sense, state, q, cmd, v_left, v_right,
               rand, noise, noise_per_step, first_step, dt_s, sample_slot, nas, merges, sent_back,
-              irp, irs, irc, qsnap, ir_rand):
-    """Advance every trial by rand.shape[0] steps. sense must hold the current readings on
-    entry (the world refreshes it at the end of every step); each robot's record is its
+              irp, irs, irc, qsnap, ir_rand, draws, b_state, b_jumps, b_cols, n_state, n_jumps,
+              n_cols):
+    """Advance every trial by sample_slot.shape[0] steps. sense must hold the current readings
+    on entry (the world refreshes it at the end of every step); each robot's record is its
     behaviour's observation.
 
-    rand: (T, steps, N, RAND_PER_STEP) behaviour uniforms; noise: (T, steps or 1, N, NZ_SIZE)
-    world uniforms (noise_per_step False: the single slice is reused, e.g. quiet noise). Trial
-    first, so each trial's generator fills its own contiguous block with no copy;
+    With draws, the loop draws the uniforms itself from the trials' PCG64 states (sim/draws.py):
+    b_state (T, 2), b_jumps, b_cols the behaviour stream (RAND_PER_STEP per robot-step), n_state,
+    n_jumps, n_cols the world noise's (only the columns n_cols the world reads; none in a
+    world without noise); rand (T, 1, N, RAND_PER_STEP) and noise (T, 1, N, width, the unread
+    columns 0.5) are then the buffers they go into, refilled every step.
+    Without draws (replays of recorded draws), rand: (T, steps, N, RAND_PER_STEP) behaviour
+    uniforms; noise: (T, steps or 1, N, width) world uniforms (noise_per_step False: the single
+    slice is reused, e.g. quiet noise).
     first_step: global index of the first step (time = index * dt_s at its start);
     sample_slot[s]: NAS sample to write at the end of step s, or -1;
     irp, irs, irc, qsnap, ir_rand: the IR link's parameters, state, counters, table snapshots
     and uniforms (T, steps, N) (sim/irshare.py; unused when irp says Wi-Fi).
     """
-    n_steps = rand.shape[1]
+    n_steps = sample_slot.shape[0]
     n_trials = world.shape[0]
     n = world.shape[2]
     aims_seen = wparams[P_UNWRAPPED_AIM_HEADINGS] != 0.0  # the world reads CMD_AIMED
+    fill_noise = draws and n_cols.shape[0] > 0
     # Trials never interact, so each runs all its steps before the next starts: one trial's
     # arrays stay in the cache for the whole chunk.
     for t in range(n_trials):
@@ -229,11 +237,20 @@ def run_steps(algo, wparams, bparams, world, sense, state, q, cmd, v_left, v_rig
         for s in range(n_steps):
             t_s = (first_step + s) * dt_s
             slot = sample_slot[s]
-            ntr = noise[t, s] if noise_per_step else noise[t, 0]
-            rs = rand[t, s]
+            if draws:
+                rs = rand[t, 0]
+                ntr = noise[t, 0]
+                if fill_noise:
+                    for i in range(n):
+                        D.draw_block(n_state[t], n_jumps[t], n_cols, ntr[i])
+            else:
+                rs = rand[t, s]
+                ntr = noise[t, s] if noise_per_step else noise[t, 0]
             for i in range(n):
                 o = st[i]
                 c = cmd[t, i]
+                if draws:
+                    D.draw_block(b_state[t], b_jumps[t], b_cols, rs[i])
                 observe(o, wt, i, t_s, dt_s)
                 behaviour_step(algo, state[t, i], q[t, i], bparams, o, rs[i], c)
                 vl, vr = W.tracks_from_unicycle(wparams, c[CMD_V_M_S], c[CMD_OMEGA_RAD_S])
@@ -262,11 +279,12 @@ def compiled_run_steps():
         from kobot.controller import behaviours
         from kobot.world.jit import compile_with_dependencies
 
+        D.register_compiled()
         # No reference counting: the loop allocates nothing, and on this class of machine the
         # atomic refcount updates around every call that passes an array view cost more than
         # the behaviour itself (measured: 6x slower with them).
         _RUN_STEPS_COMPILED = compile_with_dependencies(
-            run_steps, [behaviours, exchange, W, IR, *W.jit_dependencies()], _nrt=False)
+            run_steps, [behaviours, exchange, D, W, IR, *W.jit_dependencies()], _nrt=False)
     return _RUN_STEPS_COMPILED
 
 
@@ -407,10 +425,20 @@ def _run_chunks(setup: SimSetup, rs: RunState, nas, merges, sent_back, sample_at
     wparams = wcfg.pack()
     bparams = setup.behaviour_params.to_record(compiled=engine == "numba")
     code = algo_code(setup.algo)
-    per_step = RAND_PER_STEP + (nz_width if noisy else 0)
-    chunk = max(1, min(_MAX_CHUNK_STEPS, _CHUNK_FLOATS // (n_trials * n * per_step)))
-    quiet = W.quiet_noise(n_trials, n)[:, None]
+    chunk = max(1, min(_MAX_CHUNK_STEPS, _CHUNK_FLOATS // (n_trials * n)))
     step_fn = compiled_run_steps() if engine == "numba" else run_steps
+    # the uniforms are drawn in the loop, from the generators' states (sim/draws.py)
+    b_cols = np.arange(RAND_PER_STEP, dtype=np.int64)
+    b_state, b_jumps = D.stream_arrays(rs.behaviour_generators, RAND_PER_STEP, b_cols)
+    rand = np.zeros((n_trials, 1, n, RAND_PER_STEP))
+    if noisy:
+        n_cols = np.asarray(wcfg.noise_columns_read, dtype=np.int64)
+        n_state, n_jumps = D.stream_arrays(rs.noise_generators, nz_width, n_cols)
+        noise = np.full((n_trials, 1, n, nz_width), 0.5)  # 0.5: no error (never read anyway)
+    else:
+        n_cols = np.zeros(0, dtype=np.int64)
+        n_state, n_jumps = np.zeros((n_trials, 2), np.uint64), np.zeros((n_trials, 1, 4), np.uint64)
+        noise = W.quiet_noise(n_trials, n)[:, None]
     v_left = np.zeros((n_trials, n))
     v_right = np.zeros((n_trials, n))
     frames, frame_states, frame_steps = [], [], []
@@ -425,23 +453,19 @@ def _run_chunks(setup: SimSetup, rs: RunState, nas, merges, sent_back, sample_at
         chunk = min(chunk, int(trace_every_steps))
         record()
     total = setup.n_steps
-    rand = noise = None
     while rs.steps_done < total:
         done = rs.steps_done
         k = min(chunk, total - done)
-        if rand is None or rand.shape[1] != k:
-            rand = np.empty((n_trials, k, n, RAND_PER_STEP))
-            noise = np.empty((n_trials, k, n, nz_width)) if noisy else quiet
-        # the same draws, in the same order, as g.random((k, n, ...)), written in place
-        for t in range(n_trials):
-            rs.behaviour_generators[t].random(out=rand[t])
-            if noisy:
-                rs.noise_generators[t].random(out=noise[t])
         ir = rs.ir
         ir_rand = ir.draw(k)
         step_fn(code, wparams, bparams, rs.world, rs.sense, rs.state, rs.q, rs.cmd, v_left,
-                v_right, rand, noise, noisy, done, setup.dt_s, sample_at[done:done + k], nas,
-                merges, sent_back, ir.params, ir.state, ir.counts, ir.snapshot, ir_rand)
+                v_right, rand, noise, False, done, setup.dt_s, sample_at[done:done + k], nas,
+                merges, sent_back, ir.params, ir.state, ir.counts, ir.snapshot, ir_rand,
+                True, b_state, b_jumps, b_cols, n_state, n_jumps, n_cols)
+        # the generators where g.random((k, n, width)) would have left them
+        D.store_states(rs.behaviour_generators, b_state)
+        if noisy:
+            D.store_states(rs.noise_generators, n_state)
         rs.steps_done = done + k
         if trace_every_steps is not None:
             record()

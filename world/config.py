@@ -278,6 +278,22 @@ class WorldConfig:
         return NZ_SIZE + (1 if self.wall_reflect_distance_m > 0 else 0)
 
     @property
+    def noise_columns_read(self) -> tuple:
+        """The columns of a step's noise uniforms (``NZ_*``, sorted) the world reads: those of the
+        terms that are on, and the wall reflection's. The others are drawn (the stream's layout
+        is noise_width uniforms per robot and step) but never read, so a caller may skip them."""
+        from kobot.world import layout as L
+
+        terms = ((self.track_slip, (L.NZ_SLIP_LEFT, L.NZ_SLIP_RIGHT)),
+                 (self.odometry_distance_noise, (L.NZ_ODO_DIST,)),
+                 (self.odometry_heading_noise_rad_per_m, (L.NZ_ODO_HEADING,)),
+                 (self.rnb_range_noise_m, tuple(L.NZ_RNB_RANGE + k for k in range(L.N_SECTORS))),
+                 (self.camera_distance_noise_m, (L.NZ_CAM_DIST,)),
+                 (self.camera_bearing_noise_rad, (L.NZ_CAM_BEARING, L.NZ_CAM_NORMAL)),
+                 (self.wall_reflect_distance_m, (L.NZ_REFLECT,)))
+        return tuple(sorted(c for value, cols in terms if value > 0 for c in cols))
+
+    @property
     def needs_uniforms(self) -> bool:
         """True when a step needs fresh uniforms: noise, or the random wall reflection."""
         return self.has_noise or self.wall_reflect_distance_m > 0
