@@ -29,6 +29,7 @@ from kobot.controller.behaviours.dispatch import behaviour_step
 from kobot.controller.behaviours.layout import CMD_OMEGA_RAD_S, CMD_V_M_S
 from kobot.controller.jit import hot_jitable
 from kobot.controller.runlog import kobot_version
+from kobot.sim import draws as D
 from kobot.sim import engine as E
 from kobot.sim import irshare as IR
 from kobot.sim.bench import bench_scene
@@ -161,12 +162,24 @@ def record(setup, trials: int, seed: int, every_steps: int, n_snapshots: int, re
 
     def recording(*args):
         (_algo, _wparams, _bparams, world, sense, state, q, cmd, _v_left, _v_right,
-         rand, noise, noisy, first, _dt_s, _slots, _nas, _merges, _sent_back, *_ir) = args
+         rand, noise, _noisy, first, _dt_s, _slots, _nas, _merges, _sent_back, *_ir) = args[:24]
+        _draws, b_state, b_jumps, b_cols, n_state, n_jumps, n_cols = args[24:]
         if first > 0 and first % every_steps == 0 and len(snaps) < n_snapshots:
+            # the uniforms the loop is about to draw, for replays of these steps
+            n = world.shape[2]
+
+            def upcoming(states, tables, cols, width):
+                return np.stack([D.upcoming_blocks(states[t], tables[t], cols, width,
+                                                   replay_steps * n).reshape(replay_steps, n, width)
+                                 for t in range(world.shape[0])])
+
+            noisy = n_cols.size > 0
             snaps.append({"world": world.copy(), "sense": sense.copy(), "state": state.copy(),
-                          "q": q.copy(), "cmd": cmd.copy(), "rand": rand[:, :replay_steps].copy(),
-                          "noise": (noise[:, :replay_steps] if noisy else noise).copy(),
-                          "first": first})
+                          "q": q.copy(), "cmd": cmd.copy(),
+                          "rand": upcoming(b_state, b_jumps, b_cols, rand.shape[-1]),
+                          "noise": (upcoming(n_state, n_jumps, n_cols, noise.shape[-1]) if noisy
+                                    else noise.copy()),
+                          "noisy": noisy, "first": first})
         return real(*args)
 
     saved = E.compiled_run_steps
@@ -204,9 +217,9 @@ def _first_step_inputs(snaps, run, code, wparams, bparams, trials, n, dt_s, nois
         world = sn["world"].copy()
         run(code, wparams, bparams, world, sn["sense"].copy(), sn["state"].copy(),
             sn["q"].copy(), sn["cmd"].copy(), vls[k], vrs[k], np.ascontiguousarray(sn["rand"][:, :1]),
-            np.ascontiguousarray(sn["noise"][:, :1]), noisy, sn["first"], dt_s,
+            np.ascontiguousarray(sn["noise"][:, :1]), sn["noisy"], sn["first"], dt_s,
             np.full(1, -1, dtype=np.int64), np.zeros((trials, 1)), np.zeros(trials, dtype=np.int64),
-            np.zeros(trials, dtype=np.int64), *IR.wifi_arrays(trials, n))
+            np.zeros(trials, dtype=np.int64), *IR.wifi_arrays(trials, n), *D.no_draws(trials))
     return worlds, senses, states, qs, rands, noises, t_s, vls, vrs
 
 
@@ -238,7 +251,8 @@ def measure(trials: int = 8, every_steps: int = 4096, n_snapshots: int = 24,
             m = np.zeros(trials, dtype=np.int64)
             sb = np.zeros(trials, dtype=np.int64)
             run(code, wparams, bparams, world, sense, state, q, cmd, vl, vr, sn["rand"],
-                sn["noise"], noisy, sn["first"], dt_s, slots, nas, m, sb, *ir_wifi)
+                sn["noise"], sn["noisy"], sn["first"], dt_s, slots, nas, m, sb, *ir_wifi,
+                *D.no_draws(trials))
 
     whole_s = _best(whole, repeats)
     whole_ns = whole_s / (len(snaps) * trials * n * replay_steps) * 1e9

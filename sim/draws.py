@@ -15,7 +15,7 @@ PCG64 (O'Neill's PCG XSL RR 128/64, as numpy implements it): a 128-bit LCG
 and a double is ``(out >> 11) * 2**-53``. d steps are one affine map ``s <- A_d s + C_d``
 (computed here in Python integers), so skipping k values costs one step.
 
-The two primitives, :func:`affine_step` and :func:`state_double`, are plain Python integer
+The two primitives, :func:`affine` and :func:`affine_double`, are plain Python integer
 arithmetic when run interpreted (``engine="python"``); compiled, :func:`register_compiled` gives
 numba twins that do the 128-bit arithmetic in LLVM's i128. Tests hold both to numpy's own draws.
 """
@@ -37,20 +37,17 @@ J_A_HI, J_A_LO, J_C_HI, J_C_LO = 0, 1, 2, 3
 
 
 # ---- the two primitives (interpreted versions; compiled ones in register_compiled) -------------
-def affine_step(st, jt, k):
-    """Move the 128-bit state st (uint64 [hi, lo]) by row k of the jump table jt."""
-    a = (int(jt[k, J_A_HI]) << 64) | int(jt[k, J_A_LO])
-    c = (int(jt[k, J_C_HI]) << 64) | int(jt[k, J_C_LO])
-    s = (int(st[0]) << 64) | int(st[1])
-    s = (a * s + c) & _M128
-    st[0] = s >> 64
-    st[1] = s & _M64
+def affine(a_hi, a_lo, c_hi, c_lo, s_hi, s_lo):
+    """The 128-bit state (s_hi, s_lo) moved by s <- A s + C: (hi, lo)."""
+    s = ((((int(a_hi) << 64) | int(a_lo)) * ((int(s_hi) << 64) | int(s_lo))
+          + ((int(c_hi) << 64) | int(c_lo))) & _M128)
+    return s >> 64, s & _M64
 
 
-def state_double(st):
-    """The uniform in [0, 1) PCG64 outputs for the state st (after its step)."""
-    hi = int(st[0])
-    x = hi ^ int(st[1])
+def affine_double(a_hi, a_lo, c_hi, c_lo, s_hi, s_lo):
+    """The uniform in [0, 1) PCG64 outputs at the state (s_hi, s_lo) moved by A s + C."""
+    hi, lo = affine(a_hi, a_lo, c_hi, c_lo, s_hi, s_lo)
+    x = hi ^ lo
     r = hi >> 58
     v = ((x >> r) | (x << ((64 - r) & 63))) & _M64
     return (v >> 11) * _TO_UNIT
@@ -59,14 +56,18 @@ def state_double(st):
 @hot_jitable
 def draw_block(st, jt, cols, out):
     """One robot-step's block of a stream: out[cols[k]] gets the block's value in column
-    cols[k] (sorted), and st moves to the start of the next block. jt is the layout's jump
-    table (:func:`jump_table`); its last row is the identity when cols ends the block."""
+    cols[k], and st (uint64 [hi, lo]) moves to the start of the next block. jt is the layout's
+    jump table (:func:`jump_table`): every row jumps from the block's start, so the draws of a
+    block do not wait for each other."""
+    s_hi = st[0]
+    s_lo = st[1]
     n = cols.shape[0]
     for k in range(n):
-        affine_step(st, jt, k)
-        out[cols[k]] = state_double(st)
-    if jt[n, J_A_LO] != 1 or jt[n, J_A_HI] != 0 or jt[n, J_C_LO] != 0 or jt[n, J_C_HI] != 0:
-        affine_step(st, jt, n)
+        out[cols[k]] = affine_double(jt[k, J_A_HI], jt[k, J_A_LO], jt[k, J_C_HI], jt[k, J_C_LO],
+                                     s_hi, s_lo)
+    hi, lo = affine(jt[n, J_A_HI], jt[n, J_A_LO], jt[n, J_C_HI], jt[n, J_C_LO], s_hi, s_lo)
+    st[0] = hi
+    st[1] = lo
 
 
 # ---- Python side: jump tables and the generators' states ---------------------------------------
@@ -83,19 +84,34 @@ def affine_power(steps: int, inc: int) -> tuple[int, int]:
 
 
 def jump_table(width: int, cols, inc: int) -> np.ndarray:
-    """(len(cols) + 1, 4) uint64: row k moves a state from just after column cols[k - 1] (the
-    block start for k = 0) to the state that outputs column cols[k]; the last row on to the
-    next block's start."""
+    """(len(cols) + 1, 4) uint64: row k moves a block's start state to the state that outputs
+    column cols[k] (cols[k] + 1 steps); the last row to the next block's start (width steps)."""
     cols = [int(c) for c in cols]
     if any(not 0 <= c < width for c in cols) or cols != sorted(set(cols)):
         raise ValueError(f"columns {cols} must be distinct, sorted and within a block of {width}")
-    ends = [c + 1 for c in cols]
-    deltas = [e - b for b, e in zip([0] + ends[:-1], ends)] + [width - (ends[-1] if ends else 0)]
+    deltas = [c + 1 for c in cols] + [width]
     out = np.empty((len(deltas), 4), dtype=np.uint64)
     for k, d in enumerate(deltas):
         a, c = affine_power(d, inc)
         out[k] = (a >> 64, a & _M64, c >> 64, c & _M64)
     return out
+
+
+def upcoming_blocks(state, table, cols, width: int, n_blocks: int) -> np.ndarray:
+    """(n_blocks, width): the next blocks a stream at state (uint64 [hi, lo]) gives, the
+    columns not in cols at 0.5, as the loop would fill them (state is not moved)."""
+    st = np.array(state, dtype=np.uint64)
+    cols = np.asarray(cols, dtype=np.int64)
+    out = np.full((n_blocks, width), 0.5)
+    for b in range(n_blocks):
+        draw_block(st, table, cols, out[b])
+    return out
+
+
+def no_draws(n_trials: int) -> tuple:
+    """The loop's draw arguments when it replays recorded uniforms instead (draws False)."""
+    empty = np.zeros((n_trials, 2), np.uint64), np.zeros((n_trials, 1, 4), np.uint64)
+    return (False, *empty, np.zeros(0, np.int64), *empty, np.zeros(0, np.int64))
 
 
 def _pcg64_of(gen: np.random.Generator):
@@ -138,8 +154,8 @@ _REGISTERED = False
 
 
 def register_compiled() -> None:
-    """Give numba the compiled versions of affine_step and state_double (before compiling a
-    loop that calls draw_block)."""
+    """Give numba the compiled versions of affine and affine_double (before compiling a loop
+    that calls draw_block)."""
     global _REGISTERED
     if _REGISTERED:
         return
@@ -176,6 +192,7 @@ def register_compiled() -> None:
 
         def codegen(context, builder, signature, args):
             hi, lo = args
+            # rotr64(hi ^ lo, hi >> 58), then its top 53 bits as a double in [0, 1)
             x = builder.xor(hi, lo)
             r = builder.lshr(hi, ir.Constant(i64, 58))
             left = builder.and_(builder.sub(ir.Constant(i64, 64), r), ir.Constant(i64, 63))
@@ -185,19 +202,17 @@ def register_compiled() -> None:
 
         return sig, codegen
 
-    @overload(affine_step, inline="always")
-    def _affine_step(st, jt, k):
-        def impl(st, jt, k):
-            hi, lo = _affine_u128(jt[k, J_A_HI], jt[k, J_A_LO], st[0], st[1],
-                                  jt[k, J_C_HI], jt[k, J_C_LO])
-            st[0] = hi
-            st[1] = lo
+    @overload(affine, inline="always")
+    def _affine(a_hi, a_lo, c_hi, c_lo, s_hi, s_lo):
+        def impl(a_hi, a_lo, c_hi, c_lo, s_hi, s_lo):
+            return _affine_u128(a_hi, a_lo, s_hi, s_lo, c_hi, c_lo)
         return impl
 
-    @overload(state_double, inline="always")
-    def _state_double(st):
-        def impl(st):
-            return _xsl_rr_double(st[0], st[1])
+    @overload(affine_double, inline="always")
+    def _affine_double(a_hi, a_lo, c_hi, c_lo, s_hi, s_lo):
+        def impl(a_hi, a_lo, c_hi, c_lo, s_hi, s_lo):
+            hi, lo = _affine_u128(a_hi, a_lo, s_hi, s_lo, c_hi, c_lo)
+            return _xsl_rr_double(hi, lo)
         return impl
 
     _REGISTERED = True
