@@ -114,3 +114,37 @@ def test_the_c_and_python_hooks_compute_the_same_rnb_run():
     fast, published = run(True)
     assert published > 10_000  # the timer reads the C path answered itself
     assert run(False)[0] == fast
+
+
+def test_the_c_and_python_exception_models_compute_the_same_llc_run_under_pi_traffic():
+    """The LLC image with the modelled Pi's transactions, its 1 ms SysTick, the ADC's DMA and
+    the I2C slave's interrupts: the exception entries, returns, tail-chains and WFI sleeps the C
+    model (kobot_exc.c) takes inside a run leave the core where the Python model leaves it."""
+    from kobot.emulator.stm32.boards import ElfLlcBoard
+    from kobot.protocol.client import LlcClient
+    from tests.elf_support import client_for
+    image = build_image("llc")
+
+    def run(fast_hook: bool):
+        b = ElfLlcBoard(image, seed=2, fast_hook=fast_hook)
+        b.chip.run_for(0.03)
+        client = client_for(b, LlcClient)
+        client.identify()
+        client.set_wheel_speeds(0.05, -0.04)
+        travel = [0.0, 0.0]
+        for k in range(15):
+            vl, vr = b.control_tick(tuple(travel), (90, 140, 128, 200))
+            travel[0] += vl * 0.02
+            travel[1] += vr * 0.02
+            if k % 5 == 4:
+                client.send_command()
+        m = b.chip.m
+        state = (m.icount, m.cycles, m.t, m.spins, m.active, m.ipsr,
+                 bytes(m.mem_read(0x2000_0000, 0x1000)), tuple(travel))
+        return state, (m._st.c_entries, m._st.c_returns)
+
+    fast, (entries, returns) = run(True)
+    assert entries > 300 and returns > 300  # SysTick alone: one per ms, taken in C
+    slow, (py_entries, _) = run(False)
+    assert py_entries == 0
+    assert slow == fast

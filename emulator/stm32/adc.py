@@ -308,7 +308,7 @@ class Adc(Periph):
 
     def _arm_tick(self) -> None:
         if self._tick_ev is None and self.running:
-            self._tick_ev = self.m.schedule(self.m.t + TQ_HZ // 500, self._tick)
+            self._tick_ev = self.m.schedule(self.m.t + TQ_HZ // 500, self._tick, in_run=True)
 
     def _tick(self) -> None:
         self._tick_ev = None

@@ -27,6 +27,9 @@ class Scs:
     #: enabling or masking an interrupt changes no status flag a loop could be spinning on
     ends_spins = False
 
+    # CCR lives in the machine's C structure (the exception model reads STKALIGN there)
+    ccr = property(lambda self: self.m._st.ccr, lambda self, v: setattr(self.m._st, "ccr", v))
+
     def __init__(self, m) -> None:
         self.m = m
         self.nvic_observers: list = _Observers(m)  # fn(t, enabled, first_irq, bits) on ISER/ICER
@@ -75,7 +78,8 @@ class Scs:
         counts = v if v else self.st_load + 1
         if counts == 0:
             return
-        self.st_event = self.m.schedule(self.m.t + counts * self._st_tq_per_count(), self._st_wrap)
+        self.st_event = self.m.schedule(self.m.t + counts * self._st_tq_per_count(), self._st_wrap,
+                                        in_run=True)
 
     def _st_wrap(self) -> None:
         self.st_event = None
@@ -87,7 +91,7 @@ class Scs:
         if self.st_load:
             # next wrap: reload at the next count, then LOAD counts down to 0
             self.st_event = self.m.schedule(self.m.t + (self.st_load + 1) * self._st_tq_per_count(),
-                                            self._st_wrap)
+                                            self._st_wrap, in_run=True)
             self._wrap_anchor_pending = True
 
     def rebase_clock(self) -> None:

@@ -43,9 +43,97 @@ class _RegBatch:
 
 
 
+_ACTIVE_DEPTH = 64  # kobot_exc.c ACTIVE_DEPTH
+
+
 class ExceptionModel:
     """NVIC state and exception entry/return (the machine's ``pending``, ``enabled``, ``level``,
-    ``prio``, ``active``, ``ipsr`` and the register batches of :meth:`_batches`)."""
+    ``prio``, ``active``, ``ipsr`` and the register batches of :meth:`_batches`). The state the
+    C twin (kobot_exc.c) shares lives in the machine's C structure: the active stack, IPSR,
+    PRIGROUP, VTOR and CCR; the byte arrays are shared by address."""
+
+    def _init_exception_state(self) -> None:
+        st = self._st
+        n = 16 + N_IRQ
+        self._act = (ctypes.c_uint8 * _ACTIVE_DEPTH)()  # the active stack, st.n_active deep
+        st.active = ctypes.addressof(self._act)
+        self.act_count = bytearray(n)          # per exception: on the active stack
+        self.pending = bytearray(n)  # shared with the C hooks (never resized)
+        self.enabled = bytearray(n)
+        self.level = bytearray(n)
+        self.prio = bytearray(n)     # raw 8-bit priority fields
+        self._views = {}
+        for name in ("act_count", "pending", "enabled", "level", "prio"):
+            view = self._views[name] = (ctypes.c_uint8 * n).from_buffer(getattr(self, name))
+            setattr(st, name, ctypes.addressof(view))
+        self._pending_view, self._enabled_view = self._views["pending"], self._views["enabled"]
+        st.n_pending = n
+        st.n_active = st.ipsr = st.prigroup = st.vtor = st.ccr = 0
+        self.trace_exceptions = False
+
+    def _init_c_exceptions(self) -> None:
+        """Entry and return in C (kobot_exc.c): the Unicorn calls it makes, the register ids."""
+        st = self._st
+        for field in ("reg_read_batch", "reg_write_batch", "mem_read", "mem_write", "reg_write"):
+            setattr(st, field, ctypes.cast(getattr(U.uclib, "uc_" + field), ctypes.c_void_p).value)
+        st.regid[:] = [A.UC_ARM_REG_CONTROL, A.UC_ARM_REG_PSP, A.UC_ARM_REG_MSP, A.UC_ARM_REG_XPSR,
+                       A.UC_ARM_REG_R0, A.UC_ARM_REG_R1, A.UC_ARM_REG_R2, A.UC_ARM_REG_R3,
+                       A.UC_ARM_REG_R12, A.UC_ARM_REG_LR, A.UC_ARM_REG_PC, A.UC_ARM_REG_PRIMASK,
+                       A.UC_ARM_REG_BASEPRI]
+        st.c_exc = 0 if self.trace_exceptions else 1
+
+    # the shared state (st: the C structure)
+    ipsr = property(lambda self: self._st.ipsr, lambda self, v: setattr(self._st, "ipsr", v))
+    prigroup = property(lambda self: self._st.prigroup,
+                        lambda self, v: setattr(self._st, "prigroup", v))
+    vtor = property(lambda self: self._st.vtor, lambda self, v: setattr(self._st, "vtor", v))
+
+    @property
+    def active(self) -> list[int]:
+        """The active exceptions, outermost first (a copy)."""
+        return self._act[:self._st.n_active]
+
+    @property
+    def trace_exceptions(self) -> bool:
+        """Log every exception entry in ``exception_log`` (Python then takes every one)."""
+        return self._trace
+
+    @trace_exceptions.setter
+    def trace_exceptions(self, on: bool) -> None:
+        self._trace = bool(on)
+        if getattr(self, "_lib", None) is not None:
+            self._st.c_exc = 0 if on else 1
+
+    def _push_active(self, exc: int) -> None:
+        st = self._st
+        if st.n_active >= _ACTIVE_DEPTH:
+            raise RuntimeError("exception nesting deeper than the model's stack")
+        self._act[st.n_active] = exc
+        st.n_active += 1
+        self.act_count[exc] += 1
+
+    def _pop_active(self) -> int:
+        st = self._st
+        st.n_active -= 1
+        exc = self._act[st.n_active]
+        self.act_count[exc] -= 1
+        return exc
+
+    def _clear_active(self) -> None:
+        while self._st.n_active:
+            self._pop_active()
+
+    def _take(self) -> bool:
+        """Enter the takeable exception, if there is one (C when it can: kobot_take)."""
+        if self._st.c_exc:
+            r = self._lib.kobot_take(self.uc._uch, self._st_addr, self.pc)
+            if r >= 0:
+                return r > 0
+        exc = self._takeable()
+        if exc is None:
+            return False
+        self._enter(exc, self.pc)
+        return True
 
     def _batches(self) -> None:
         uch = self.uc._uch
@@ -101,12 +189,12 @@ class ExceptionModel:
         the line still high finds it pending again."""
         exc = 16 + irq
         self.level[exc] = 1 if level else 0
-        if level and exc not in self.active:
+        if level and not self.act_count[exc]:
             self.set_pending(exc)
 
     def relatch_irqs(self) -> None:
         for exc in range(16, 16 + N_IRQ):
-            if self.level[exc] and exc not in self.active:
+            if self.level[exc] and not self.act_count[exc]:
                 self.pending[exc] = 1
 
     def _best_pending(self, need_enabled=True):
@@ -152,7 +240,7 @@ class ExceptionModel:
         sp = psp if on_psp else msp
         xpsr = (xpsr & ~0x1FF) | self.ipsr
         frame_sp = sp - 32
-        if self.scs.ccr & (1 << 9) and frame_sp & 4:  # STKALIGN
+        if self._st.ccr & (1 << 9) and frame_sp & 4:  # STKALIGN (Scs.ccr)
             frame_sp -= 4
             xpsr |= 1 << 9
         else:
@@ -174,9 +262,9 @@ class ExceptionModel:
 
     def _dispatch(self, exc: int, exc_return: int, msp: int | None = None) -> None:
         self.pending[exc] = 0
-        self.active.append(exc)
+        self._push_active(exc)
         self.ipsr = exc
-        if self.trace_exceptions:
+        if self._trace:
             self.exception_log.append((self.t, exc))
         # LR = EXC_RETURN; xPSR: the T bit, no flags, no IT state; PC = the vector (MSP first,
         # when the frame went on the main stack)
@@ -190,10 +278,10 @@ class ExceptionModel:
         self._add_cycles(12)
 
     def _exception_return(self, exc_return: int) -> None:
-        if not self.active:
+        if not self._st.n_active:
             self._lockup("exception return in thread mode")
             return
-        done = self.active.pop()
+        done = self._pop_active()
         if (done >= 16 or done == EXC_NMI) and self.level[done]:
             self.pending[done] = 1  # a line still high (or CSSF still set: the NMI) pends again
         to_thread = exc_return & 0xF in (0x9, 0xD)
@@ -214,9 +302,10 @@ class ExceptionModel:
             return
         xpsr = vals[7]
         sp += 32 + (4 if xpsr & (1 << 9) else 0)
-        self.ipsr = self.active[-1] if self.active else 0
-        if to_thread and self.active:
-            self.active.clear()  # malformed nesting: trust EXC_RETURN
+        n = self._st.n_active
+        self.ipsr = self._act[n - 1] if n else 0
+        if to_thread and n:
+            self._clear_active()  # malformed nesting: trust EXC_RETURN
             self.ipsr = 0
         xpsr_pc = ((xpsr & ~0x3FF) | 0x0100_0000 | self.ipsr, vals[6] & ~1)
         if use_psp:
@@ -229,7 +318,7 @@ class ExceptionModel:
         self._add_cycles(10)
 
     def _fault(self, pc: int) -> None:
-        if self.ipsr == EXC_HARDFAULT or (self.active and EXC_HARDFAULT in self.active):
+        if self.ipsr == EXC_HARDFAULT or self.act_count[EXC_HARDFAULT]:
             self._lockup("fault in HardFault")
             return
         self.scs.hfsr |= 1 << 30  # FORCED: escalated from a configurable fault

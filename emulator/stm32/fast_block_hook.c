@@ -75,7 +75,31 @@ typedef struct {
     uint32_t (*events)(void);
     uint64_t run_end;
     uint64_t in_run_events; /* deadlines met without ending the run */
+    /* the exception model (exceptions.py), shared with Python: kobot_exc.c */
+    uint32_t c_exc;         /* 1: exception entry and return may happen inside a run, here */
+    uint32_t intr;          /* the interrupt number that ended the last run (0: none) */
+    uint32_t n_active;      /* depth of the active-exception stack */
+    uint32_t ipsr;
+    uint32_t prigroup;      /* AIRCR.PRIGROUP */
+    uint32_t vtor;
+    uint32_t ccr;           /* SCB CCR (STKALIGN) */
+    uint32_t deadline_stale; /* an event at the deadline was cancelled: Python recomputes it */
+    uint8_t *active;        /* the active-exception stack (64 deep) */
+    uint8_t *act_count;     /* per exception: times on that stack */
+    const uint8_t *level;   /* peripheral interrupt lines (level-sensitive) */
+    const uint8_t *prio;    /* raw 8-bit priority fields */
+    void *reg_read_batch;
+    void *reg_write_batch;
+    void *mem_read;
+    void *mem_write;
+    int32_t regid[13];      /* CONTROL PSP MSP XPSR R0 R1 R2 R3 R12 LR PC PRIMASK BASEPRI */
+    uint32_t pad2;
+    uint64_t c_entries;     /* exceptions entered here, inside a run or from the run loop */
+    uint64_t c_returns;     /* exception returns done here, inside a run */
+    void *reg_write;        /* uc_reg_write: the PC alone (a batch write does not redirect a run) */
 } kobot_clock_t;
+
+static int kobot_take_in_run(void *uc, kobot_clock_t *s, uint32_t return_pc);
 
 /* A published register value: v(t) = base + (t - t0) / div (div 0: constant), valid while
  * epoch matches the region's and t < valid_until. */
@@ -138,11 +162,23 @@ void kobot_block_hook(void *uc, uint64_t address, uint32_t size, void *user_data
         }
         s->in_run_events++;
     }
-    if (s->stop_flag || s->t >= s->deadline) {
+    if (s->t >= s->deadline) {
         s->stop(uc);
         return;
     }
     uint32_t a = (uint32_t)address;
+    if (s->stop_flag) {
+        /* a look was asked for (something pending may be takeable): the run loop's next step
+         * (exceptions.py _takeable, _enter) done here, this block not run when one is taken */
+        int r = s->c_exc ? kobot_take_in_run(uc, s, a) : -1;
+        if (r < 0) {
+            s->stop(uc);
+            return;
+        }
+        if (r > 0)
+            return; /* the PC is the vector now: the handler's first block comes next */
+        s->stop_flag = 0;
+    }
     const block_entry_t *e = entry_for(s, a, size);
     uint64_t n, c;
     uint32_t ws = 0;
@@ -393,3 +429,5 @@ uint64_t kobot_scs_read(void *uc, uint64_t offset, unsigned size, void *user_dat
     (void)uc;
     return c->read(c->region, (uint32_t)offset, size);
 }
+
+#include "kobot_exc.c"

@@ -1,6 +1,7 @@
 """Loads the C hot paths (fast_block_hook.c: the block hook with the cycle model, the divide and
 long-multiply hook, the unmasking hook, the MMIO trampolines with published register values and
-the spin-wait bookkeeping of the status registers they answer),
+the spin-wait bookkeeping of the status registers they answer; kobot_exc.c: exception entry and
+return inside a run),
 compiling them on first use with the host C compiler into the user's cache; without a compiler
 the machine keeps Python hooks (same results, several times slower)."""
 
@@ -14,6 +15,7 @@ import subprocess
 from pathlib import Path
 
 SRC = Path(__file__).with_name("fast_block_hook.c")
+SOURCES = (SRC, Path(__file__).with_name("kobot_exc.c"))  # the second is #included by the first
 
 _u8, _u16, _u32, _u64, _vp = (ctypes.c_uint8, ctypes.c_uint16, ctypes.c_uint32, ctypes.c_uint64,
                                ctypes.c_void_p)
@@ -31,7 +33,14 @@ class ClockState(ctypes.Structure):
                 ("max_spin_tq", _u64), ("spins", _u64), ("enabled", _vp),
                 ("poll_epoch", _u32), ("poll_live", _u32), ("spin_enabled", _u32),
                 ("poll_overflow", _u32), ("events", _vp), ("run_end", _u64),
-                ("in_run_events", _u64)]
+                ("in_run_events", _u64),
+                # the exception model shared with kobot_exc.c
+                ("c_exc", _u32), ("intr", _u32), ("n_active", _u32), ("ipsr", _u32),
+                ("prigroup", _u32), ("vtor", _u32), ("ccr", _u32), ("deadline_stale", _u32),
+                ("active", _vp), ("act_count", _vp), ("level", _vp), ("prio", _vp),
+                ("reg_read_batch", _vp), ("reg_write_batch", _vp), ("mem_read", _vp),
+                ("mem_write", _vp), ("regid", ctypes.c_int32 * 13), ("pad2", _u32),
+                ("c_entries", _u64), ("c_returns", _u64), ("reg_write", _vp)]
 
 
 class BlockEntry(ctypes.Structure):
@@ -78,9 +87,9 @@ def load():
     if os.environ.get("KOBOT_ELF_PYTHON_HOOK"):
         return None
     cc = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
-    if not cc or not SRC.is_file():
+    if not cc or not all(p.is_file() for p in SOURCES):
         return None
-    digest = hashlib.sha256(SRC.read_bytes()).hexdigest()[:16]
+    digest = hashlib.sha256(b"".join(p.read_bytes() for p in SOURCES)).hexdigest()[:16]
     cache = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "kobot"
     so = cache / f"fast_block_hook-{digest}.so"
     if not so.exists():
@@ -96,4 +105,6 @@ def load():
     _lib.kobot_dynamic_extra.argtypes = [ctypes.c_int, _u32, _u32]
     _lib.kobot_poll_note.restype = _u32
     _lib.kobot_poll_note.argtypes = [_vp, _vp, _u32]
+    _lib.kobot_take.restype = ctypes.c_int
+    _lib.kobot_take.argtypes = [_vp, _vp, _u32]
     return _lib

@@ -12,7 +12,9 @@ read sees the time at the start of the block that makes it plus that block's cos
 Unicorn executes instructions only; it has no NVIC. Exceptions are taken here between runs: a run
 stops at the next scheduled peripheral event, at a WFI, at CPSIE, after a register write that
 may have made an interrupt takeable, and at an exception return (a branch to 0xFFFFFFF1/9/D
-raises Unicorn's EXCP_EXCEPTION_EXIT, interrupt number 8, with PC at the magic address).
+raises Unicorn's EXCP_EXCEPTION_EXIT, interrupt number 8, with PC at the magic address). With the
+compiled hooks, kobot_exc.c takes the common cases of those stops inside the run instead (the
+same steps on the same state; see README.md).
 """
 
 from __future__ import annotations
@@ -42,7 +44,7 @@ from unicorn.unicorn_py3 import unicorn as U
 
 from kobot.emulator.stm32 import cycles as cyc
 from kobot.emulator.stm32 import fasthook
-from kobot.emulator.stm32.cortex import N_IRQ, TQ_HZ
+from kobot.emulator.stm32.cortex import TQ_HZ
 from kobot.emulator.stm32.exceptions import ExceptionModel
 from kobot.emulator.stm32.fasthook import (
     EVENTS_FN,
@@ -63,13 +65,18 @@ SRAM_SIZE = 20 * 1024
 
 
 class Event:
-    __slots__ = ("cancelled", "fn", "in_run", "t")
+    __slots__ = ("cancelled", "fn", "in_run", "st", "t")
 
-    def __init__(self, t: int, fn, in_run: bool = False) -> None:
-        self.t, self.fn, self.cancelled, self.in_run = t, fn, False, in_run
+    def __init__(self, t: int, fn, in_run: bool = False, st=None) -> None:
+        self.t, self.fn, self.cancelled, self.in_run, self.st = t, fn, False, in_run, st
 
     def cancel(self) -> None:
         self.cancelled = True
+        st = self.st
+        # a future event at the deadline: the deadline is now earlier than the next event's
+        # time, as the run loop would not compute it (kobot_exc.c leaves such a case to it)
+        if st is not None and self.t == st.deadline and self.t > st.t:
+            st.deadline_stale = 1
 
 
 class Machine(ExceptionModel, MmioBus):
@@ -149,21 +156,8 @@ class Machine(ExceptionModel, MmioBus):
         self._published = False
         self.resets = 0
         self.reset_log: list[tuple[int, str]] = []
-        self.trace_exceptions = False
         self.exception_log: list[tuple[int, int]] = []
-        self.ipsr = 0
-        self.active: list[int] = []           # stack of active exception numbers
-        self.pending = bytearray(16 + N_IRQ)  # shared with the C unmasking hook (never resized)
-        self._pending_view = (ctypes.c_uint8 * len(self.pending)).from_buffer(self.pending)
-        self._st.pending = ctypes.addressof(self._pending_view)
-        self._st.n_pending = len(self.pending)
-        self.enabled = bytearray(16 + N_IRQ)
-        self._enabled_view = (ctypes.c_uint8 * len(self.enabled)).from_buffer(self.enabled)
-        self._st.enabled = ctypes.addressof(self._enabled_view)
-        self.level = bytearray(16 + N_IRQ)
-        self.prio = bytearray(16 + N_IRQ)    # raw 8-bit priority fields
-        self.prigroup = 0
-        self.vtor = 0
+        self._init_exception_state()
         self.sleeping = False
         self.locked_up = None
 
@@ -184,17 +178,21 @@ class Machine(ExceptionModel, MmioBus):
             self._py_write_cb = PY_WRITE_FN(self._py_write)
             self._events_cb = EVENTS_FN(self._in_run_events)
             self._st.events = ctypes.cast(self._events_cb, ctypes.c_void_p).value
+            self._c_hook(UC_HOOK_INTR, lib.kobot_intr_hook, 1, 0)
+            for a in self._wfi_addrs:
+                self._c_hook(UC_HOOK_CODE, lib.kobot_wfi_hook, a, a)
+            self._init_c_exceptions()
             self.fast_hook = True
         else:
+            uc.hook_add(UC_HOOK_INTR, self._on_intr)
+            for a in self._wfi_addrs:
+                uc.hook_add(UC_HOOK_CODE, self._on_wfi, begin=a, end=a)
             uc.hook_add(UC_HOOK_BLOCK, self._on_block)
             for a, _kind in self._dyn_addrs:
                 uc.hook_add(UC_HOOK_CODE, self._on_dyn, begin=a, end=a)
             for a in self._cpsie_addrs:
                 uc.hook_add(UC_HOOK_CODE, self._on_cpsie, begin=a, end=a)
             self.fast_hook = False
-        uc.hook_add(UC_HOOK_INTR, self._on_intr)
-        for a in self._wfi_addrs:
-            uc.hook_add(UC_HOOK_CODE, self._on_wfi, begin=a, end=a)
 
     def _c_hook(self, kind: int, fn, begin: int, end: int) -> None:
         hh = U.uc_hook_h()
@@ -292,7 +290,7 @@ class Machine(ExceptionModel, MmioBus):
         """Call ``fn`` at virtual time ``t``. ``in_run``: ``fn`` only changes peripheral state
         (registers, flags, interrupt lines, other events), never the core's registers, so it
         may run inside a run when its time comes (see :meth:`_in_run_events`)."""
-        ev = Event(max(t, self.t), fn, in_run)
+        ev = Event(max(t, self.t), fn, in_run, self._st)
         heapq.heappush(self._events, (ev.t, next(self._seq), ev))
         self.deadline = min(self.deadline, ev.t)
         return ev
@@ -333,13 +331,14 @@ class Machine(ExceptionModel, MmioBus):
                         return 0
                     heapq.heappop(heap)
                     ev.fn()
-                    if st.stop_flag:
+                    if st.stop_flag and not st.c_exc:
                         return 0
                 else:
                     heapq.heappop(heap)
             nxt = self._next_event_t()
             end = st.run_end
             st.deadline = end if nxt is None or nxt > end else nxt
+            st.deadline_stale = 0
             return 1 if st.t < st.deadline else 0
         except BaseException as exc:  # noqa: BLE001 (re-raised after emu_start)
             self._hook_failed(exc)
@@ -422,13 +421,19 @@ class Machine(ExceptionModel, MmioBus):
         self._st.t += n * self._st.tq_per_cycle
 
     def _on_intr(self, uc, intno, _):
-        if intno == 8:      # EXCP_EXCEPTION_EXIT
-            self._stop_reason = "exc_return"
-        elif intno in (1, 7, 9):  # UDEF, BKPT (no debugger), NOCP: escalate
-            self._stop_reason = "fault"
-        else:
-            self._stop_reason = f"intr{intno}"
+        self._stop_reason = self._intr_reason(intno)
         uc.emu_stop()
+
+    @staticmethod
+    def _intr_reason(intno: int) -> str:
+        if intno == 0x200:  # kobot_exc.c WFI_STOP: the sleep goes on in the run loop
+            return "wfi"
+        intno &= 0xFF
+        if intno == 8:      # EXCP_EXCEPTION_EXIT
+            return "exc_return"
+        if intno in (1, 7, 9):  # UDEF, BKPT (no debugger), NOCP: escalate
+            return "fault"
+        return f"intr{intno}"
 
     def _on_wfi(self, uc, addr, size, _):
         self._stop_reason = "wfi"  # Unicorn halts at the WFI itself, PC after it
@@ -447,7 +452,7 @@ class Machine(ExceptionModel, MmioBus):
         self.rw(A.UC_ARM_REG_PRIMASK, 0)
         self.rw(A.UC_ARM_REG_BASEPRI, 0)
         self.rw(A.UC_ARM_REG_CONTROL, 0)
-        self.active.clear()
+        self._clear_active()
         self.ipsr = 0
         self.pending[:] = bytes(len(self.pending))
         self.level[:] = bytes(len(self.level))
@@ -483,10 +488,8 @@ class Machine(ExceptionModel, MmioBus):
                 nxt = self._next_event_t()
                 self.t = t_end if nxt is None else min(t_end, max(self.t, nxt))
                 continue
-            exc = self._takeable() if any(self.pending) else None
-            if exc is not None:
+            if any(self.pending) and self._take():
                 self.sleeping = False
-                self._enter(exc, self.pc)
                 self.pc = self.rr(A.UC_ARM_REG_PC)
                 continue
             if self.sleeping:
@@ -499,8 +502,9 @@ class Machine(ExceptionModel, MmioBus):
                 continue
             nxt = self._next_event_t()
             st.deadline = t_end if nxt is None or nxt > t_end else nxt
+            st.deadline_stale = 0
             self._stop_reason = None
-            st.stop_flag = 0
+            st.stop_flag = st.intr = 0
             try:
                 # the C API directly: the binding's wrapper costs as much as a short run
                 uc._hook_exception = None
@@ -516,7 +520,7 @@ class Machine(ExceptionModel, MmioBus):
                 self.pc = self.rr(A.UC_ARM_REG_PC)
                 continue
             pc = self.rr(A.UC_ARM_REG_PC)
-            reason = self._stop_reason
+            reason = self._stop_reason or (st.intr and self._intr_reason(st.intr))
             if reason == "exc_return":
                 self._exception_return(pc | 1)
                 pc = self.rr(A.UC_ARM_REG_PC)

@@ -149,7 +149,7 @@ class Timer(Periph):
         down = bool(self.cr1 & CR1_DIR)
         to_wrap = (self.cnt + 1) if down else (self.arr_active - self.cnt + 1)
         ticks = to_wrap + self.rep * (self.arr_active + 1)
-        self._ev = self.m.schedule(self.t0 + ticks * tick, self._on_event)
+        self._ev = self.m.schedule(self.t0 + ticks * tick, self._on_event, in_run=True)
 
     def _on_event(self) -> None:
         self._ev = None

@@ -52,7 +52,7 @@ class Usart(Periph):
             self.shifting, self.tdr = self.tdr, None
             self.sr |= SR_TXE
             self.sr &= ~SR_TC
-            self._ev = self.m.schedule(self.m.t + self.frame_tq(), self._shifted)
+            self._ev = self.m.schedule(self.m.t + self.frame_tq(), self._shifted, in_run=True)
 
     def _shifted(self) -> None:
         self.sent.append(self.shifting)
