@@ -127,6 +127,7 @@ def run_emulate(args) -> int:
     from kobot.controller.persistence import StateMismatchError
     from kobot.controller.robot import PersistentBoardFailure
     from kobot.emulator.emulated_run import run_emulated
+    from kobot.emulator.loopback import LoopbackDeliveryError
     from kobot.protocol.client import BoardError
 
     duration_s = 600.0 if args.duration is None else args.duration
@@ -151,6 +152,8 @@ def run_emulate(args) -> int:
         return error(str(exc))
     except (PersistentBoardFailure, BoardError) as exc:
         return error(str(exc), EXIT_BOARD_FAILURE)
+    except LoopbackDeliveryError as exc:   # the machine lost or held a datagram: no result
+        return error(str(exc), 1)
     finally:
         restore_signals(previous)
     _print_emulated_result(args, result)

@@ -94,6 +94,7 @@ SO_RXQ_OVFL = getattr(socket, "SO_RXQ_OVFL", 40)  # Linux <asm-generic/socket.h>
 
 @dataclass
 class ReceiveStats:
+    received: int = 0          # datagrams read from the socket, whatever became of them
     accepted: int = 0
     dropped: dict[str, int] = field(default_factory=lambda: dict.fromkeys(DROP_REASONS, 0))
     receive_errors: int = 0
@@ -102,7 +103,7 @@ class ReceiveStats:
     evicted_senders: int = 0
 
     def as_dict(self) -> dict:
-        return {"accepted": self.accepted,
+        return {"received": self.received, "accepted": self.accepted,
                 "dropped": {k: v for k, v in self.dropped.items() if v},
                 "kernel_drops": self.kernel_drops, "receive_errors": self.receive_errors,
                 "budget_exhausted": self.budget_exhausted}
@@ -444,6 +445,7 @@ class QTableLink:
                 # e.g. ECONNREFUSED reported by ICMP from an earlier send; nothing to read here.
                 self.receiver.stats.receive_errors += 1
                 continue
+            self.receiver.stats.received += 1
             reason = self.receiver.precheck(data)
             if reason is not None:
                 self.receiver.stats.dropped[reason] += 1

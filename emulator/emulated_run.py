@@ -31,6 +31,7 @@ from kobot.controller.camera import Sighting
 from kobot.controller.comms import QTableLink
 from kobot.controller.irshare import SHARE_WINDOW_S, IrTableLink, check_sharing, ir_link
 from kobot.controller.persistence import StateStore
+from kobot.controller.qtable_wire import initial_sequence
 from kobot.controller.robot import (
     DEFAULT_LINK_GRACE_S,
     DEFAULT_MAX_FAILED_CYCLES,
@@ -40,6 +41,7 @@ from kobot.controller.robot import (
     learning_layout,
 )
 from kobot.controller.runlog import RunStamp
+from kobot.emulator.loopback import LoopbackDelivery
 from kobot.protocol.client import LlcClient, RnbClient
 from kobot.protocol.transport import SMBusTransport
 
@@ -47,6 +49,10 @@ log = logging.getLogger(__name__)
 
 DEFAULT_NAS_PERIOD_S = 10.0
 LOOPBACK = "127.0.0.1"
+#: the boot epoch of every emulated robot's Q-table sequence numbers (each run's receivers are
+#: as new as its senders), so the datagrams do not take the wall clock's seconds as a robot
+#: without a boot counter does
+EMULATED_BOOT_EPOCH = 1
 
 
 class EmulatedCamera:
@@ -233,9 +239,11 @@ def run_emulated(algo: str, n_robots: int, *, world=None, params: BehaviourParam
             before_start(swarm)
         for c in controllers:
             c.start()
+        delivery = LoopbackDelivery([c.link for c in controllers])
         try:
             _run_cycles(swarm, controllers, result, lag.lag_s, round(duration_s / period_s),
-                        ticks_per_cycle, nas_period_s, stop_event, on_cycle, on_sample, truth)
+                        ticks_per_cycle, nas_period_s, stop_event, on_cycle, on_sample, truth,
+                        delivery)
         finally:
             _shut_down(controllers, result)
         _record_stats(result, swarm, controllers)
@@ -264,7 +272,8 @@ def _make_controllers(stack, swarm, lag, stamp, key, keyed, spec, algo, params, 
         elif spec.shares:
             link = stack.enter_context(QTableLink(
                 robot.robot_id, key, port=0, bind_address=LOOPBACK,
-                expected_shape=params.new_q_table().shape, clock=clock))
+                expected_shape=params.new_q_table().shape, clock=clock,
+                initial_sequence=initial_sequence(EMULATED_BOOT_EPOCH)))
             links.append(link)
         store = _state_store(state_dir, robot, swarm, spec, algo, params, save_every_updates,
                              keyed)
@@ -354,9 +363,11 @@ def _state_store(state_dir, robot, swarm, spec, algo, params, save_every_updates
 
 
 def _run_cycles(swarm, controllers, result, lag_s, n_cycles, ticks_per_cycle, nas_period_s,
-                stop_event, on_cycle, on_sample, truth) -> None:
+                stop_event, on_cycle, on_sample, truth, delivery) -> None:
     """Every robot's control cycle, then the world's ticks up to the next cycle, NAS sampled
-    (and, with a truth log, the true poses after every cycle)."""
+    (and, with a truth log, the true poses after every cycle). Before its cycle a robot has read
+    every Q-table datagram sent to it so far (``delivery``, kobot.emulator.loopback), so what it
+    hears does not depend on the machine's timing."""
     ids = [r.robot_id for r in swarm.robots]
     next_sample = nas_period_s
     for _ in range(n_cycles):
@@ -368,6 +379,7 @@ def _run_cycles(swarm, controllers, result, lag_s, n_cycles, ticks_per_cycle, na
             if c.robot_id in result.failed_robots:
                 continue
             lag_s[i] = 0.0
+            delivery.before_cycle(i)
             try:
                 c.cycle(t)
             except PersistentBoardFailure as exc:
@@ -376,6 +388,7 @@ def _run_cycles(swarm, controllers, result, lag_s, n_cycles, ticks_per_cycle, na
                 result.failed_robots[c.robot_id] = str(exc)
                 if not c.shutdown(save_attempts=1):
                     result.unsaved_robots.append(c.robot_id)
+            delivery.after_cycle(i)
         if on_cycle is not None:
             on_cycle(swarm, controllers)
         for _ in range(ticks_per_cycle):
