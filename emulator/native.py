@@ -33,7 +33,8 @@ from pathlib import Path
 
 import numpy as np
 
-ABI_VERSION = 4  # 2: the motor model's own entry points (kb_motor_*); 3: kb_transfer; 4: kb_rnb_ir_*
+ABI_VERSION = 5  # 2: the motor model's own entry points (kb_motor_*); 3: kb_transfer; 4: kb_rnb_ir_*;
+#                 5: kb_rnb_skip_idle, kb_rnb_passes
 LLC, RNB = 0, 1
 PACKAGE_DIR = Path(__file__).resolve().parent
 ROOT = PACKAGE_DIR.parent
@@ -226,6 +227,8 @@ def _bind(lib: ctypes.CDLL) -> None:
         "kb_rnb_emitting": (I32, [P, U32]),
         "kb_rnb_own_id": (I32, [P, U32]),
         "kb_rnb_bursts": (U32, [P, U32]),
+        "kb_rnb_skip_idle": (None, [P, U32, I32]),
+        "kb_rnb_passes": (None, [P, U32, ctypes.POINTER(U32), ctypes.POINTER(U32)]),
         "kb_rnb_ir_symbol_error_ppm": (None, [P, U32, U32]),
         "kb_rnb_ir_symbol_errors": (U32, [P, U32]), "kb_rnb_ir_frames": (U32, [P, U32]),
         "kb_rnb_ir_aborts": (U32, [P, U32]),
@@ -286,6 +289,18 @@ class NativeBoards:
         self.lib.kb_step(*self._args)
         self.ticks += 1
         return self.moved_m
+
+    def skip_idle_passes(self, on: bool) -> None:
+        """Whether the RnB cores' main loops skip their idle passes (the default: a pass with
+        nothing due changes nothing) or run every one (the reference the tests compare with)."""
+        for i in range(self.n):
+            self.lib.kb_rnb_skip_idle(self.handle, i, int(bool(on)))
+
+    def rnb_passes(self, i: int) -> tuple[int, int]:
+        """Robot ``i``'s RnB main-loop passes so far: (run, skipped as idle)."""
+        run, skipped = ctypes.c_uint32(), ctypes.c_uint32()
+        self.lib.kb_rnb_passes(self.handle, i, ctypes.byref(run), ctypes.byref(skipped))
+        return run.value, skipped.value
 
 
 class NativeMotor:

@@ -20,7 +20,8 @@
 #include "rnb_emu.h"
 #include "rnb_map.h"
 
-#define KB_ABI_VERSION 4u /* 2: kb_motor_*; 3: kb_transfer; 4: the IR data link (kb_rnb_ir_*) */
+#define KB_ABI_VERSION 5u /* 2: kb_motor_*; 3: kb_transfer; 4: the IR data link (kb_rnb_ir_*);
+                            5: kb_rnb_skip_idle, kb_rnb_passes */
 #define KB_LLC 0u
 #define KB_RNB 1u
 #define KB_TICK_MS 20u
@@ -186,6 +187,7 @@ static void pass_on(kb_swarm_t *sw, uint32_t i, uint32_t bursts, const int32_t *
         if (j == i)
             continue;
         rnb_sim_t *to = &sw->rnb[j].sim;
+        rnb_emu_touch(&sw->rnb[j]); /* j's next pass runs: it may have something to feed */
         if (aborted)
             rnb_sim_stop_frame(to, (uint8_t)i, from->frame_aborted_us - from->frame_started_us);
         for (uint8_t k = 0; k < RNB_N_SECTORS; k++) {
@@ -205,8 +207,11 @@ void kb_step(kb_swarm_t *sw, const double *travel_m, const double *floor, const 
              const int32_t *rnb_class, const int32_t *rnb_other, double *moved_m)
 {
     const uint32_t n = sw->n;
-    for (uint32_t i = 0; i < n; i++)
+    for (uint32_t i = 0; i < n; i++) {
+        /* since the last tick: the Pi's transactions, faults, resets, a new scene */
+        rnb_emu_touch(&sw->rnb[i]);
         rnb_emu_scene(&sw->rnb[i], &rnb_range_m[i * RNB_N_SECTORS], &rnb_class[i * RNB_N_SECTORS]);
+    }
     for (uint32_t t = 0; t < KB_TICK_MS * 1000u; t += KB_RNB_SLICE_US)
         for (uint32_t i = 0; i < n; i++)
             pass_on(sw, i, rnb_emu_run(&sw->rnb[i], KB_RNB_SLICE_US), rnb_class, rnb_other);
@@ -245,6 +250,18 @@ void kb_llc_floor_response_adc(float *black, float *white)
     *white = LLC_HOST_FLOOR_WHITE_ADC;
 }
 uint32_t kb_rnb_bursts(kb_swarm_t *sw, uint32_t i) { return sw->rnb[i].sim.bursts_emitted; }
+/* The RnB main loop's idle passes skipped (1, the default) or all run (0: the reference), and
+ * the passes run and skipped so far. */
+void kb_rnb_skip_idle(kb_swarm_t *sw, uint32_t i, int on)
+{
+    sw->rnb[i].skip_idle = (uint8_t)(on != 0);
+    rnb_emu_touch(&sw->rnb[i]);
+}
+void kb_rnb_passes(kb_swarm_t *sw, uint32_t i, uint32_t *run, uint32_t *skipped)
+{
+    *run = sw->rnb[i].passes_run;
+    *skipped = sw->rnb[i].passes_skipped;
+}
 
 /* The one motor/track model (firmware/llc_bluepill/host/motor_model.c) on its own, for a board
  * whose firmware is not one of the cores above (the flashed LLC image on the emulated STM32F103,

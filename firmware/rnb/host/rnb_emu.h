@@ -23,6 +23,13 @@
 typedef struct {
     rnb_sim_t sim;
     uint32_t until_us; /* the world's time on the board's clock: runs end here, not later */
+    /* Idle passes skipped (rnb_emu_run): after a pass, no pass before wake_us has anything to
+     * do (rnb_app_quiet_us, no receiver edge due, no data frame arriving), so the loop only
+     * moves the clock on through them; wake_valid is cleared by anything from outside the
+     * board (rnb_emu_touch). skip_idle 0 runs every pass (the reference the tests compare). */
+    uint8_t skip_idle, wake_valid;
+    uint32_t wake_us;
+    uint32_t passes_run, passes_skipped;
 } rnb_emu_t;
 
 void rnb_emu_init(rnb_emu_t *e, uint32_t seed);
@@ -34,5 +41,8 @@ void rnb_emu_scene(rnb_emu_t *e, const double range_m[RNB_N_SECTORS], const int3
  * board's clock keeps the world's pace. */
 uint32_t rnb_emu_run(rnb_emu_t *e, uint32_t us);
 uint8_t rnb_emu_own_id(const rnb_emu_t *e);
+/* Something reached the board from outside (a burst or frame heard, a bus transaction, a
+ * scene, a fault): the next pass runs. */
+static inline void rnb_emu_touch(rnb_emu_t *e) { e->wake_valid = 0; }
 
 #endif /* RNB_EMU_H */
