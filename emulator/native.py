@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 ABI_VERSION = 5  # 2: the motor model's own entry points (kb_motor_*); 3: kb_transfer; 4: kb_rnb_ir_*;
-#                 5: kb_rnb_skip_idle, kb_rnb_passes
+#                 5: kb_rnb_skip_idle, kb_rnb_passes, kb_rnb_clock
 LLC, RNB = 0, 1
 PACKAGE_DIR = Path(__file__).resolve().parent
 ROOT = PACKAGE_DIR.parent
@@ -229,6 +229,7 @@ def _bind(lib: ctypes.CDLL) -> None:
         "kb_rnb_bursts": (U32, [P, U32]),
         "kb_rnb_skip_idle": (None, [P, U32, I32]),
         "kb_rnb_passes": (None, [P, U32, ctypes.POINTER(U32), ctypes.POINTER(U32)]),
+        "kb_rnb_clock": (None, [P, U32, ctypes.POINTER(U32)]),
         "kb_rnb_ir_symbol_error_ppm": (None, [P, U32, U32]),
         "kb_rnb_ir_symbol_errors": (U32, [P, U32]), "kb_rnb_ir_frames": (U32, [P, U32]),
         "kb_rnb_ir_aborts": (U32, [P, U32]),
@@ -301,6 +302,13 @@ class NativeBoards:
         run, skipped = ctypes.c_uint32(), ctypes.c_uint32()
         self.lib.kb_rnb_passes(self.handle, i, ctypes.byref(run), ctypes.byref(skipped))
         return run.value, skipped.value
+
+    def rnb_clock(self, i: int) -> tuple[int, int, int, int]:
+        """When robot ``i``'s RnB loop acted: its clock (us, bus time included), its sensor-bus
+        transactions, the ring's refreshes and when the last one started (us)."""
+        out = (ctypes.c_uint32 * 4)()
+        self.lib.kb_rnb_clock(self.handle, i, out)
+        return tuple(out)
 
 
 class NativeMotor:

@@ -21,7 +21,7 @@
 #include "rnb_map.h"
 
 #define KB_ABI_VERSION 5u /* 2: kb_motor_*; 3: kb_transfer; 4: the IR data link (kb_rnb_ir_*);
-                            5: kb_rnb_skip_idle, kb_rnb_passes */
+                            5: kb_rnb_skip_idle, kb_rnb_passes, kb_rnb_clock */
 #define KB_LLC 0u
 #define KB_RNB 1u
 #define KB_TICK_MS 20u
@@ -261,6 +261,16 @@ void kb_rnb_passes(kb_swarm_t *sw, uint32_t i, uint32_t *run, uint32_t *skipped)
 {
     *run = sw->rnb[i].passes_run;
     *skipped = sw->rnb[i].passes_skipped;
+}
+/* When the board's loop acted: its clock (microseconds, bus time included), the sensor-bus
+ * transactions, the ring's refreshes and when the last one started (us). */
+void kb_rnb_clock(kb_swarm_t *sw, uint32_t i, uint32_t out[4])
+{
+    const rnb_sim_t *s = &sw->rnb[i].sim;
+    out[0] = s->bus.now_us;
+    out[1] = s->bus.transactions;
+    out[2] = s->tof.cycles;
+    out[3] = s->tof.cycle_start_us;
 }
 
 /* The one motor/track model (firmware/llc_bluepill/host/motor_model.c) on its own, for a board
