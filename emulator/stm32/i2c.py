@@ -136,7 +136,10 @@ class I2c(SlaveSide, MasterSide, Periph):
         self._c_publish()
 
     def _c_epoch(self) -> int:
-        return self._c_region.epoch if self._hook is None and self.clocked() else 0
+        if self._hook is not None:
+            return 0
+        reg, bit = self.clock  # clocked(), inline: every SR1/CR1 change publishes
+        return self._c_region.epoch if getattr(self.rcc, reg) >> bit & 1 else 0
 
     def _c_publish(self) -> None:
         if self._c_region is not None:
@@ -348,11 +351,12 @@ class I2c(SlaveSide, MasterSide, Periph):
 
     # ---------------------------------------------------------------- interrupts
     def _irq(self) -> None:
-        ev_bits = self.sr1 & (SB | ADDR | ADD10 | STOPF | BTF)
-        buf_bits = self.sr1 & (TXE | RXNE)
-        ev = bool(self.cr2 & (1 << 9)) and (bool(ev_bits) or (bool(self.cr2 & (1 << 10)) and
-                                                                bool(buf_bits)))
-        er = bool(self.cr2 & (1 << 8)) and bool(self.sr1 & SR1_ERRORS)
+        sr1, cr2 = self._sr1, self.cr2
+        ev_bits = sr1 & (SB | ADDR | ADD10 | STOPF | BTF)
+        buf_bits = sr1 & (TXE | RXNE)
+        ev = bool(cr2 & (1 << 9)) and (bool(ev_bits) or (bool(cr2 & (1 << 10)) and
+                                                          bool(buf_bits)))
+        er = bool(cr2 & (1 << 8)) and bool(sr1 & SR1_ERRORS)
         self.m.irq_level(self.irq_ev, ev)
         self.m.irq_level(self.irq_er, er)
 

@@ -25,9 +25,18 @@ from kobot.emulator.stm32.i2c_defs import (
 class MasterSide:
     """Master-mode transfers (I2C2 on the RnB, the sensor bus)."""
 
+    _byte_tq_key = None
+    _byte_tq_value = 0
+
     def _byte_tq(self) -> int:
         """Nine SCL periods at the rate CCR sets (RM0008 26.6.8)."""
         pclk = self.rcc.pclk1_hz()
+        key = (pclk, self.ccr, self.trise)
+        if key != self._byte_tq_key:
+            self._byte_tq_key, self._byte_tq_value = key, self._byte_tq_for(pclk)
+        return self._byte_tq_value
+
+    def _byte_tq_for(self, pclk: int) -> int:
         ccr = self.ccr & 0xFFF
         if self.ccr & (1 << 15):  # fast mode
             period_clks = ccr * (25 if self.ccr & (1 << 14) else 3)

@@ -290,9 +290,10 @@ class Machine(ExceptionModel, MmioBus):
         """Call ``fn`` at virtual time ``t``. ``in_run``: ``fn`` only changes peripheral state
         (registers, flags, interrupt lines, other events), never the core's registers, so it
         may run inside a run when its time comes (see :meth:`_in_run_events`)."""
-        ev = Event(max(t, self.t), fn, in_run, self._st)
+        st = self._st
+        ev = Event(max(st.t, t), fn, in_run, st)
         heapq.heappush(self._events, (ev.t, next(self._seq), ev))
-        self.deadline = min(self.deadline, ev.t)
+        st.deadline = min(st.deadline, ev.t)
         return ev
 
     def after_s(self, seconds: float) -> int:
