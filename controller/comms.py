@@ -36,8 +36,17 @@ most ``MACS_PER_S`` MACs (burst ``MAC_BURST``, ``over_budget``). Addresses that 
 which verified within ``SENDER_TTL_S`` (the swarm's robots, once heard) draw on a budget of their
 own of the same size, so a flood of forged datagrams from many addresses, each under its
 per-address rate, spends the budget of the unknown and cannot starve a partner already heard
-(only a first contact competes with such a flood; a flood that forges a partner's own address
-shares that address' bucket with it). The kernel's own drops on a full receive buffer are read from
+(only a first contact competes with such a flood). A flood that forges a partner's own address
+would share that address' buckets with it; so a datagram from the address a sender verified
+from, claiming that sender's robot ID and one of its next sequence numbers (above the last
+accepted, at most ``LANE_SEQUENCE_SLACK + LANE_RATE_PER_S * elapsed`` ahead: what a 10 Hz robot
+counts, not the ``MAX_SEND_RATE_PER_S`` the acceptance allows), goes to the MAC check on that
+sender's own lane (``LANE_RATE_PER_S``, burst ``LANE_BURST``) instead of the address' buckets.
+A forger without the key who does not read the partner's traffic cannot hit that window (a
+64-bit sequence), so its flood spends only the address' buckets; one who reads it and forges
+the next sequence numbers costs at most the lane's MACs per second per sender, and then competes
+with the partner as before (only the MAC tells those apart). Nothing is refused for being
+outside the window: it takes the address' path. The kernel's own drops on a full receive buffer are read from
 ``SO_RXQ_OVFL`` (``ReceiveStats.kernel_drops``). Per-sender state (last sequence, latest table)
 is kept for at most ``MAX_SENDERS`` robots, least recently heard evicted first (RnB robot IDs
 are 0..254, so a swarm never needs more); per-source rate state for ``MAX_SOURCES`` addresses.
@@ -51,6 +60,7 @@ from __future__ import annotations
 import errno
 import select
 import socket
+import struct
 import time
 from collections import OrderedDict
 from dataclasses import dataclass, field
@@ -89,6 +99,10 @@ RATE_BURST = 200.0
 MACS_PER_S = 500.0      # MACs computed per second, all sources together (50 per 10 Hz cycle) ...
 MAC_BURST = 50.0        # ... at most this many in one go
 POLL_BUDGET_S = 0.005
+LANE_RATE_PER_S = 20.0    # a known sender's own MAC lane: twice a 10 Hz robot's sends ...
+LANE_BURST = 20.0         # ... at most this many in one go
+LANE_SEQUENCE_SLACK = 16  # sequence numbers a sender may be ahead beyond LANE_RATE_PER_S * elapsed
+_CLAIM = struct.Struct("<HQ")   # robot_id, sequence at offset 6 (qtable_wire's header)
 SO_RXQ_OVFL = getattr(socket, "SO_RXQ_OVFL", 40)  # Linux <asm-generic/socket.h>
 
 
@@ -133,6 +147,8 @@ class _Sender:
     accepted_at: float
     latest: QTableMessage
     merged_sequence: int | None = None
+    address: object = None          # where its last accepted datagram came from
+    lane: list[float] = field(default_factory=lambda: [LANE_BURST, -1.0])  # tokens, at
 
 
 class QTableReceiver:
@@ -166,11 +182,15 @@ class QTableReceiver:
     def n_senders(self) -> int:
         return len(self._senders)
 
-    def rate_ok(self, source) -> bool:
+    def rate_ok(self, source, data: bytes | None = None) -> bool:
         """Token bucket per source *address* (a port is free to rotate: ``source`` may be an
         (address, port) pair, only the address counts) and the MAC budget of all sources
-        together; checked before any cryptography."""
+        together; checked before any cryptography. With ``data`` (a datagram past
+        ``precheck``), one that continues a known sender's stream from its own address takes
+        that sender's lane instead (module docstring)."""
         address = _address(source)
+        if data is not None and self._senders and self._lane_ok(address, data):
+            return True
         if not self._limiter.allow(address):
             self.stats.dropped["rate_limited"] += 1
             return False
@@ -178,6 +198,28 @@ class QTableReceiver:
         if not budget.allow("all"):
             self.stats.dropped["over_budget"] += 1
             return False
+        return True
+
+    def _lane_ok(self, address, data: bytes) -> bool:
+        """True (a lane token spent) when ``data`` claims a sender heard from ``address``
+        within the TTL and one of that sender's next sequence numbers, and its lane has a
+        token."""
+        robot_id, sequence = _CLAIM.unpack_from(data, 6)
+        sender = self._senders.get(robot_id)
+        if sender is None or sender.address != address:
+            return False
+        now = self._clock()
+        elapsed = now - sender.accepted_at
+        if not (sender.last_sequence < sequence <= sender.last_sequence + LANE_SEQUENCE_SLACK
+                + LANE_RATE_PER_S * max(elapsed, 0.0)) or elapsed > self.sender_ttl_s:
+            return False
+        lane = sender.lane
+        if lane[1] >= 0.0:
+            lane[0] = min(LANE_BURST, lane[0] + max(now - lane[1], 0.0) * LANE_RATE_PER_S)
+        lane[1] = now
+        if lane[0] < 1.0:
+            return False
+        lane[0] -= 1.0
         return True
 
     def _is_proven(self, address) -> bool:
@@ -258,13 +300,15 @@ class QTableReceiver:
         except Exception:  # noqa: BLE001 - a receiver must survive any input; count it as garbage
             self.stats.dropped["garbage"] += 1
             return None
+        address = None if source is None else _address(source)
         if sender is None:
-            self._senders[msg.robot_id] = _Sender(msg.sequence, now, msg)
+            self._senders[msg.robot_id] = _Sender(msg.sequence, now, msg, address=address)
             if len(self._senders) > self.max_senders:
                 self._senders.popitem(last=False)
                 self.stats.evicted_senders += 1
         else:
             sender.last_sequence, sender.accepted_at, sender.latest = msg.sequence, now, msg
+            sender.address = address
             self._senders.move_to_end(msg.robot_id)
         if source is not None:
             self._prove(source, now)
@@ -450,7 +494,7 @@ class QTableLink:
             if reason is not None:
                 self.receiver.stats.dropped[reason] += 1
                 continue
-            if not self.receiver.rate_ok(addr):
+            if not self.receiver.rate_ok(addr, data):
                 continue
             msg = self.receiver.accept(data, addr)
             if msg is not None:

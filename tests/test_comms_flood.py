@@ -253,3 +253,78 @@ def test_a_partner_silent_for_longer_than_the_sender_ttl_is_a_first_contact_agai
     _forged_flood_cycle(rx, 200, 0)    # the unknown's budget is spent ...
     assert not rx.rate_ok(partner)     # ... and the partner, forgotten, shares it
     assert rx.stats.dropped["over_budget"] >= 1
+
+
+def _forged_as_partner(rx, partner, n, cycle, forge):
+    """n forged datagrams (under another key, so only the MAC tells them) from the partner's
+    own source address; ``forge(k)`` gives each one's (robot ID, sequence)."""
+    other_key = bytes(range(1, 33))
+    for k in range(n):
+        robot_id, sequence = forge(cycle * n + k)
+        data = encode_message(other_key, robot_id, sequence, table(9.0), waiting=True,
+                              partner_id=2)
+        assert rx.precheck(data) is None           # past the cheap checks: right size, magic
+        if rx.rate_ok(partner, data):
+            rx.accept(data, partner)
+
+
+def _partner_under_forged_flood(forge, cycles=50, per_cycle=200):
+    """A partner heard once, then 5 s of its 10 Hz tables among 2000 forged datagrams per
+    second from its own address; the tables of the partner accepted, and the receiver."""
+    clock = Clock()
+    rx = QTableReceiver(KEY, 2, expected_shape=(7, 6), clock=clock)
+    partner = ("10.0.0.1", 5000)
+    first = encode_message(KEY, 1, initial_sequence(3), table(), waiting=True, partner_id=2)
+    assert rx.rate_ok(partner, first) and rx.accept(first, partner)
+    heard = 0
+    for cycle in range(cycles):
+        clock.t += 0.1
+        _forged_as_partner(rx, partner, per_cycle, cycle, forge)
+        data = encode_message(KEY, 1, initial_sequence(3) + 1 + cycle, table(), waiting=True,
+                              partner_id=2)
+        if rx.rate_ok(partner, data) and rx.accept(data, partner):
+            heard += 1
+    return heard, rx
+
+
+def test_a_forged_flood_from_the_partners_own_address_starves_none_of_its_tables():
+    # forgeries that claim another robot, and forgeries that claim the partner with sequence
+    # numbers a forger who does not read its traffic can only guess (its epoch right, here)
+    rng = np.random.default_rng(4)
+    for forge in (lambda k: (7, 1000 + k),
+                  lambda k: (1, initial_sequence(3) + int(rng.integers(1000, 2**32)))):
+        heard, rx = _partner_under_forged_flood(forge)
+        # before: the flood spent the partner's address bucket (100/s) first, 0 of 50 heard
+        assert heard == 50, rx.stats.dropped
+        dropped = rx.stats.dropped
+        assert dropped["bad_mac"] + dropped["over_budget"] + dropped["rate_limited"] == 10_000
+        # what the forgeries cost: the address' rate, never more
+        assert dropped["bad_mac"] <= comms.RATE_BURST + comms.RATE_PER_SOURCE_PER_S * 5.0
+
+
+def test_a_forger_reading_the_partners_traffic_costs_at_most_its_lane_in_macs():
+    # the worst case: every forgery claims the partner's very next sequence numbers; only the
+    # MAC tells them apart, so the flood's MACs are bounded (lane + address rate), and the
+    # partner competes with it for them
+    seq0 = initial_sequence(3)
+    heard, rx = _partner_under_forged_flood(lambda k: (1, seq0 + 1 + k // 200))
+    dropped = rx.stats.dropped
+    lane_macs = comms.LANE_BURST + comms.LANE_RATE_PER_S * 5.0
+    assert dropped["bad_mac"] <= lane_macs + comms.RATE_BURST + comms.RATE_PER_SOURCE_PER_S * 5.0
+    print(f"\nforged next sequence numbers, 2000/s from the partner's address: {heard} of 50 "
+          f"tables heard; MACs on forgeries {dropped['bad_mac']}")
+
+
+def test_the_lane_is_the_senders_own_address_only():
+    # a datagram claiming the partner's next sequence number from another address takes that
+    # address' path (its buckets), not the partner's lane
+    clock = Clock()
+    rx = QTableReceiver(KEY, 2, expected_shape=(7, 6), clock=clock)
+    partner, other = ("10.0.0.1", 5000), ("10.0.0.9", 5000)
+    first = encode_message(KEY, 1, 10, table())
+    assert rx.rate_ok(partner, first) and rx.accept(first, partner)
+    forged = encode_message(bytes(range(1, 33)), 1, 11, table())
+    passed = sum(rx.rate_ok(other, forged) for _ in range(1000))
+    # the unknown's MAC budget, as before (the partner's first contact took one)
+    assert passed == comms.MAC_BURST - 1
+    assert rx.stats.dropped["rate_limited"] == 1000 - comms.RATE_BURST
