@@ -137,7 +137,9 @@ if BUILD_BOARDS == "1" and _found is None:
 if _found is not None:
     ext_modules.append(Extension(
         "kobot.emulator._kobot_boards", sources=_found[0], include_dirs=_found[1],
-        extra_compile_args=["-std=c11", "-O2"], libraries=["m"], optional=BUILD_BOARDS != "1"))
+        # as kobot.emulator.native.CFLAGS: the block check a byte at a time (firmware/common/kobot_crc.c)
+        extra_compile_args=["-std=c11", "-O2", "-DKOBOT_CRC16_BYTE_TABLE"], libraries=["m"],
+        optional=BUILD_BOARDS != "1"))
 
 setup(packages=packages, package_dir=package_dir, package_data=package_data,
       ext_modules=ext_modules, cmdclass={"build_ext": OptionalBuildExt})

@@ -39,7 +39,10 @@ LLC, RNB = 0, 1
 PACKAGE_DIR = Path(__file__).resolve().parent
 ROOT = PACKAGE_DIR.parent
 SOURCES_FILE = PACKAGE_DIR / "native" / "sources.txt"
-CFLAGS = ["-std=c11", "-O2", "-fPIC", "-shared"]
+#: -DKOBOT_CRC16_BYTE_TABLE: the block check a byte at a time through a 512-byte table
+#: (firmware/common/kobot_crc.c; the boards' flash keeps the 32-byte nibble table): the same CRC,
+#: and every board seals each published block every tick
+CFLAGS = ["-std=c11", "-O2", "-DKOBOT_CRC16_BYTE_TABLE", "-fPIC", "-shared"]
 #: Tried first: the cores' many small functions across files (the RnB's decoders, the ToF
 #: driver's bus calls) inlined and called directly rather than through the PLT, which a shared
 #: library's default (every global function interposable) forbids. No floating-point or other

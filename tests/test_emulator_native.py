@@ -30,9 +30,11 @@ def drive(swarm, llc, left, right, seconds, period_s=0.1):
 
 
 @pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
-def test_the_boards_library_builds_from_the_firmware_sources_with_the_firmwares_warnings(tmp_path):
+@pytest.mark.parametrize("defines", [[], ["-DKOBOT_CRC16_BYTE_TABLE"]])
+def test_the_boards_library_builds_from_the_firmware_sources_with_the_firmwares_warnings(
+        tmp_path, defines):
     sources, includes = native.read_sources()
-    cmd = ["gcc", "-std=c11", "-O1", *WARN, "-fPIC", "-shared", *(f"-I{d}" for d in includes),
+    cmd = ["gcc", "-std=c11", "-O1", *WARN, *defines, "-fPIC", "-shared", *(f"-I{d}" for d in includes),
            *map(str, sources), "-lm", "-o", str(tmp_path / "lib.so")]
     proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
     assert proc.returncode == 0, proc.stderr
@@ -221,3 +223,22 @@ def test_the_motor_model_on_its_own_is_the_one_the_cores_drive():
     stuck = native.NativeMotor()
     stuck.set_stalled(True)
     assert stuck.step(1.0, True, 0.2) == 0.0 and stuck.speed_m_s == 0.0
+
+
+def test_every_block_the_emulated_boards_publish_carries_the_reference_block_check():
+    # the library computes the check a byte at a time (KOBOT_CRC16_BYTE_TABLE), the boards'
+    # flash a nibble at a time: protocol/crc.py (crcmod) is the reference for both
+    from kobot.protocol.blocks import check_block
+
+    swarm = EmulatedSwarm(2, ARENA, seed=3)
+    llc, _ = clients(swarm.robots[0])
+    drive(swarm, llc, 0.05, -0.03, 1.0)
+    for robot in swarm.robots:
+        for board, blocks in ((robot.llc, llc_map.BLOCKS), (robot.rnb, rnb_map.BLOCKS)):
+            image = board.published()
+            checked = 0
+            for cls in blocks.values():
+                if cls.HAS_CRC and not cls.WRITABLE:
+                    check_block(cls, image[cls.OFFSET:cls.OFFSET + cls.SIZE])
+                    checked += 1
+            assert checked >= 3
