@@ -28,14 +28,20 @@ static fake_reg_t *slot(fake_vl6180x_t *c, uint16_t reg, int create)
         return &c->regs[*hint];
     /* newest first: the registers a ranging loop touches (start, clear, results) are added
      * after the boot-time settings */
-    if (c->held & bit)
+    uint16_t *absent = &c->absent[reg % RNB_FAKE_HINTS];
+    uint16_t key = (uint16_t)(reg + 1u); /* 0 for register 0xFFFF: never remembered as absent */
+    if ((c->held & bit) && (key == 0u || *absent != key)) {
         for (uint8_t i = c->n_regs; i-- > 0;)
             if (c->regs[i].reg == reg) {
                 *hint = i;
                 return &c->regs[i];
             }
+        *absent = key; /* not held: the next look at it ends here */
+    }
     if (!create || c->n_regs >= RNB_FAKE_REGS)
         return 0;
+    if (key != 0u && *absent == key)
+        *absent = 0;
     c->held |= bit;
     *hint = c->n_regs;
     fake_reg_t *r = &c->regs[c->n_regs++];

@@ -45,6 +45,9 @@ typedef struct {
     uint8_t n_regs;
     uint64_t held;          /* bit (reg % 64) set when the table may hold reg: a fast miss */
     uint8_t hint[RNB_FAKE_HINTS]; /* slot of the last register found per (reg % hints): a fast hit */
+    uint16_t absent[RNB_FAKE_HINTS]; /* per (reg % hints): 1 + a register looked for and not held
+                                      * (0: none), until it is added: a fast miss where `held`
+                                      * cannot tell (the ranging loop reads unheld result bytes) */
     uint8_t enabled;        /* CE line */
     uint8_t booted;
     uint32_t enabled_at_us;
