@@ -9,7 +9,10 @@ KOBOT  := $(VENV)/bin/kobot
 STAMP  := $(VENV)/.installed-dev
 # `make demo` installs only the demo extra (a full dev install, when there is one, covers it),
 # without byte-compiling every module of numpy, numba and matplotlib (7 s of CPU for 1 500
-# files here): Python compiles the ones the demo imports as it imports them
+# files here): Python compiles the ones the demo imports as it imports them. Nor does pip build
+# the emulated boards' extension (KOBOT_BUILD_BOARDS=0): a checkout builds them from its own
+# firmware sources at first use (kobot.emulator.native), so the extension was a second build
+# nothing loaded
 DEMO_STAMP := $(VENV)/.installed-demo
 
 # OS packages (ARM cross toolchain, QEMU for the Cortex-M3 test images, clang and the libFuzzer
@@ -93,9 +96,9 @@ fuzz: os-deps venv
 $(DEMO_STAMP): pyproject.toml setup.py | $(PY)
 	@if [ -f $(STAMP) ] && [ $(STAMP) -nt pyproject.toml ] && [ $(STAMP) -nt setup.py ]; then \
 	  echo "make demo: the dev install in $(VENV) has what the demo needs"; else \
-	  echo "make demo: installing what the demo needs (numpy, numba, matplotlib, smbus2) and" \
-	       "building the emulated boards into $(VENV) (about a minute, once)"; \
-	  $(PY) -m pip install -q --no-compile -e '.[demo]' || exit 1; fi
+	  echo "make demo: installing what the demo needs (numpy, numba, matplotlib, smbus2) into" \
+	       "$(VENV) (about a minute, once)"; \
+	  KOBOT_BUILD_BOARDS=0 $(PY) -m pip install -q --no-compile -e '.[demo]' || exit 1; fi
 	@touch $@
 
 demo: $(DEMO_STAMP)
