@@ -12,7 +12,7 @@ from __future__ import annotations
 import ctypes
 import struct
 
-from kobot.emulator.native import NativeBoards
+from kobot.emulator.native import NativeBoards, unchecked
 from kobot.protocol import spec as spec_mod
 
 _SPECS: dict = {}
@@ -35,6 +35,8 @@ class EmulatedBoard:
         self.index = index
         self._lib = self.boards.lib
         self._h = self.boards.handle
+        self._transfer = unchecked(self._lib, "kb_transfer")  # every transaction
+        self._h_ptr = ctypes.c_void_p(self._h)
         self._size = self._lib.kb_map_size(self.BOARD)
         self._buf = ctypes.create_string_buffer(max(256, self._size))
         self.answering = True  # False: the board does not ACK (fault "stops answering")
@@ -69,8 +71,9 @@ class EmulatedBoard:
         """A whole transaction in one call: START, the first ``n_write`` bytes of the buffer
         ``write``, then (``n_read`` > 0) a repeated START and ``n_read`` bytes read into the
         buffer ``read_into``, STOP; the events of start_write .. stop, for the virtual bus's fast
-        path (buffers: ctypes arrays or pointers, e.g. smbus2 i2c_msg.buf)."""
-        self._lib.kb_transfer(self._h, self.index, self.BOARD, write, n_write, read_into, n_read)
+        path (buffers: ctypes arrays or pointers, e.g. smbus2 i2c_msg.buf, or None for no read;
+        counts: ints)."""
+        self._transfer(self._h_ptr, self.index, self.BOARD, write, n_write, read_into, n_read)
 
     def device_write(self, offset, data):
         data = bytes(data)

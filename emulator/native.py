@@ -250,6 +250,17 @@ def _bind(lib: ctypes.CDLL) -> None:
         f.argtypes = args
 
 
+def unchecked(lib: ctypes.CDLL, name: str):
+    """A second handle on entry point ``name`` returning nothing, without ``argtypes``: for the
+    calls made every tick and every bus transaction, where ctypes' conversion of the declared
+    arguments cost more than the call itself (kb_transfer: 1.7 us with them, 0.6 us without).
+    The caller passes what C expects as it is: pointers as ``ctypes.c_void_p``, ctypes arrays or
+    pointers (or None), counts and indices as small Python ints (C ints)."""
+    fn = lib[name]  # a new function object: the checked binding (lib.<name>) stays as it is
+    fn.restype = None
+    return fn
+
+
 class NativeBoards:
     """Both boards of ``n`` robots in the C library, stepped together by :meth:`step`."""
 
@@ -285,12 +296,14 @@ class NativeBoards:
                 raise ValueError(f"{name}: need a C-contiguous {dtype.__name__} array of shape "
                                  f"{shape}, got {a.dtype} {a.shape}")
         self._bound = (travel_m, floor, rnb_range_m, rnb_class, rnb_other)  # keep them alive
-        self._args = (self.handle, *(a.ctypes.data for a in self._bound), self.moved_m.ctypes.data)
+        self._args = tuple(ctypes.c_void_p(p) for p in (
+            self.handle, *(a.ctypes.data for a in self._bound), self.moved_m.ctypes.data))
+        self._step = unchecked(self.lib, "kb_step")
 
     def step(self) -> np.ndarray:
         """One 20 ms tick of every board, from the bound arrays (:meth:`bind`). Returns the
         distance each track moved in the tick, (n, 2) metres, flattened."""
-        self.lib.kb_step(*self._args)
+        self._step(*self._args)
         self.ticks += 1
         return self.moved_m
 
