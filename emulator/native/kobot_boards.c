@@ -187,13 +187,16 @@ static void pass_on(kb_swarm_t *sw, uint32_t i, uint32_t bursts, const int32_t *
         if (j == i)
             continue;
         rnb_sim_t *to = &sw->rnb[j].sim;
-        rnb_emu_touch(&sw->rnb[j]); /* j's next pass runs: it may have something to feed */
-        if (aborted)
+        /* what reaches j wakes its loop: its next pass runs (rnb_emu_run) */
+        if (aborted) {
             rnb_sim_stop_frame(to, (uint8_t)i, from->frame_aborted_us - from->frame_started_us);
+            rnb_emu_touch(&sw->rnb[j]);
+        }
         for (uint8_t k = 0; k < RNB_N_SECTORS; k++) {
             uint32_t at = j * RNB_N_SECTORS + k;
             if (rnb_class[at] != RNB_SECTOR_CLASS_ROBOT || rnb_other[at] != (int32_t)i)
                 continue;
+            rnb_emu_touch(&sw->rnb[j]);
             if (bursts)
                 rnb_sim_hear(to, k, id, 0);
             if (started)
