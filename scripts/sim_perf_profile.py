@@ -9,6 +9,7 @@ records with CLOCK_MONOTONIC, the same clock the measured run reads).
 
     python scripts/sim_perf_profile.py                 # 8 trials x 100 000 s of the bench scene
     python scripts/sim_perf_profile.py --trials 4 --top 30
+    python scripts/sim_perf_profile.py --profile thesis-code --arena 5 10 --cue 0.7 --robots 20
 
 Needs `perf` (software clock sampling is enough: no hardware counters are used) and `objdump`.
 Reads numba's private cache layout, so a numba upgrade may need this script updated. Noisy on
@@ -31,12 +32,25 @@ import time
 from pathlib import Path
 
 
-def child(trials: int, duration_s: float, out: Path) -> None:
-    """Run in the profiled process: warm up, say where the loop is, run the measured part."""
+def scene(args):
+    """The bench scene, or a setting of a parameter profile (--profile)."""
     from kobot.sim.bench import bench_scene
+    from kobot.sim.scenario import make_setups
+
+    if args.profile is None:
+        return bench_scene(args.duration)
+    sc = {"arena": list(args.arena), "cue_radius_m": args.cue, "robots": args.robots,
+          "duration_s": args.duration, "dt_s": 0.512, "nas_period_s": 10.0, "world": {},
+          "behaviour": {}, "profile": args.profile, "algos": [args.algo]}
+    return make_setups(sc)[0][0]
+
+
+def child(args, out: Path) -> None:
+    """Run in the profiled process: warm up, say where the loop is, run the measured part."""
     from kobot.sim.engine import compiled_run_steps, simulate, warm_up
 
-    setup = bench_scene(duration_s)
+    trials = args.trials
+    setup = scene(args)
     warm_up(setup)
     d = compiled_run_steps()
     cres = d.overloads[d.signatures[0]]
@@ -96,10 +110,15 @@ def main(argv=None) -> int:
     ap.add_argument("--trials", type=int, default=8)
     ap.add_argument("--duration", type=float, default=100_000.0, help="simulated s per trial")
     ap.add_argument("--top", type=int, default=20)
+    ap.add_argument("--profile", help="a parameter profile's setting instead of the bench scene")
+    ap.add_argument("--arena", type=float, nargs=2, default=(5.0, 10.0), metavar=("W", "H"))
+    ap.add_argument("--cue", type=float, default=0.7, help="cue radius, m (with --profile)")
+    ap.add_argument("--robots", type=int, default=20, help="with --profile")
+    ap.add_argument("--algo", default="srla", help="with --profile")
     ap.add_argument("--child", type=Path, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.child:
-        child(args.trials, args.duration, args.child)
+        child(args, args.child)
         return 0
     for tool in ("perf", "objdump"):
         if shutil.which(tool) is None:
@@ -110,7 +129,10 @@ def main(argv=None) -> int:
         info_path, data = tmp / "info.json", tmp / "perf.data"
         cmd = ["perf", "record", "-q", "-F", "2000", "-k", "CLOCK_MONOTONIC", "-o", str(data),
                sys.executable, __file__, "--child", str(info_path), "--trials", str(args.trials),
-               "--duration", str(args.duration)]
+               "--duration", str(args.duration), "--cue", str(args.cue), "--robots",
+               str(args.robots), "--algo", args.algo, "--arena", *map(str, args.arena)]
+        if args.profile:
+            cmd += ["--profile", args.profile]
         subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
         info = json.loads(info_path.read_text())
         if not info["nbc"]:

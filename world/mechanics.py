@@ -28,8 +28,10 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from kobot.controller.geometry import wrap_angle_rad
-from kobot.controller.jit import jitable
+from kobot.controller.jit import hot_jitable, jitable
 from kobot.world.config import (
     P_ARENA_H_M,
     P_ARENA_W_M,
@@ -53,6 +55,20 @@ from kobot.world.layout import (
 )
 
 
+@hot_jitable
+def _count_within(xs, ys, lo, hi, x, y, d2):
+    """How many robots j in [lo, hi) have (xs[j], ys[j]) within sqrt(d2) of (x, y): a count
+    without branches over an unsigned index, which the compiler runs four robots at a time
+    (see world.sensors.near_count)."""
+    count = 0
+    for j in range(lo, hi):
+        u = np.uint64(j)
+        dx = xs[u] - x
+        dy = ys[u] - y
+        count += dx * dx + dy * dy <= d2
+    return count
+
+
 @jitable
 def block_moves(params, wt, st):
     """Undo, in index order, every move that ends within blocked_move_distance_m of another
@@ -66,23 +82,13 @@ def block_moves(params, wt, st):
     px = wt[W_PREV_X]
     py = wt[W_PREV_Y]
     for i in range(n):
-        blocked = False
         xi = xs[i]
         yi = ys[i]
+        near = 0
         if xi != px[i] or yi != py[i]:
-            for j in range(n):
-                if j == i:
-                    continue
-                if j < i:
-                    dx = xs[j] - xi
-                    dy = ys[j] - yi
-                else:
-                    dx = px[j] - xi
-                    dy = py[j] - yi
-                if dx * dx + dy * dy <= d2:
-                    blocked = True
-                    break
-        if blocked:
+            near = (_count_within(xs, ys, 0, i, xi, yi, d2)
+                    + _count_within(px, py, i + 1, n, xi, yi, d2))
+        if near > 0:
             xs[i] = px[i]
             ys[i] = py[i]
             st[i, S_BLOCKED] = 1.0
