@@ -235,6 +235,9 @@ def cmd_ours(args) -> int:
                 argv += ["--robots", str(s["robots"])]
             if "cue_radius_m" in s:
                 argv += ["--cue-radius", str(s["cue_radius_m"])]
+            for opt in args.set or []:
+                key, _, value = opt.partition("=")
+                argv += ["--" + key.replace("_", "-"), value]
             sargs = parser.parse_args(argv)
             scenario = sim_cli.build_scenario(sargs)
             setups, _world, _bp = make_setups(scenario, sargs)
@@ -279,6 +282,51 @@ def cmd_table(args) -> int:
     return 0
 
 
+def cmd_effect(args) -> int:
+    """One rule's effect on this engine's side: per setting and algorithm, the difference of the
+    medians of two ``ours`` runs (``--after`` minus ``--before``, e.g. one made with ``--set``),
+    whole run and last half, with its bootstrap 95 % interval; and the same for SRLA - RLA."""
+    import numpy as np
+
+    from kobot.sim.reference import N_BOOT, load_side
+    from kobot.sim.stats import bootstrap_stat_ci
+
+    def med_diff(a, b):
+        return np.median(a, axis=1) - np.median(b, axis=1)
+
+    def gap_diff(a_s, a_r, b_s, b_r):
+        return med_diff(a_s, a_r) - med_diff(b_s, b_r)
+
+    rng = np.random.default_rng(args.boot_seed)
+    cfg = load_config(args.config)
+    print("| setting | row | metric | before | after | after - before [95 % CI] |")
+    print("|---|---|---|---|---|---|")
+    for s in cfg["setting"]:
+        sides = {}
+        for algo in s["algos"]:
+            b = load_side(args.before / "raw" / s["id"] / algo)["ours"]
+            a = load_side(args.after / "raw" / s["id"] / algo)["ours"]
+            if not b or not a:
+                continue
+            sides[algo] = (b, a)
+            for m in ("whole_run", "last_half"):
+                bv = np.array([r[m] for r in b])
+                av = np.array([r[m] for r in a])
+                lo, hi = bootstrap_stat_ci([av, bv], med_diff, rng, N_BOOT)
+                print(f"| {s['id']} | {algo} (n {len(av)}/{len(bv)}) | {m} | {np.median(bv):.3f} | "
+                      f"{np.median(av):.3f} | {np.median(av) - np.median(bv):+.3f} [{lo:+.3f}, {hi:+.3f}] |")
+        if "rla" in sides and "srla" in sides:
+            for m in ("whole_run", "last_half"):
+                (bs, as_), (br, ar) = ([np.array([r[m] for r in x]) for x in sides[k]]
+                                       for k in ("srla", "rla"))
+                lo, hi = bootstrap_stat_ci([as_, ar, bs, br], gap_diff, rng, N_BOOT)
+                gb = np.median(bs) - np.median(br)
+                ga = np.median(as_) - np.median(ar)
+                print(f"| {s['id']} | SRLA - RLA | {m} | {gb:+.3f} | {ga:+.3f} | "
+                      f"{ga - gb:+.3f} [{lo:+.3f}, {hi:+.3f}] |")
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="reference_sim.py", description=__doc__.split("\n\n")[0])
     ap.add_argument("--config", type=Path, default=DEFAULT_CONFIG, help="settings TOML")
@@ -296,11 +344,18 @@ def main(argv=None) -> int:
     o.add_argument("--trials", type=int, help="trials per setting (default: the setting's seed count)")
     o.add_argument("--workers", type=int, default=1)
     o.add_argument("--force", action="store_true", help="re-run settings done before")
+    o.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="a behaviour parameter over the profile's (repeat), for a measurement "
+                        "with one rule changed: write it to another --out")
     t = sub.add_parser("table", help="write the agreement tables")
     t.add_argument("--boot-seed", type=int, default=1, help="seed of the bootstrap")
+    e = sub.add_parser("effect", help="one rule's effect on this engine's side (two ours runs)")
+    e.add_argument("--before", type=Path, required=True, help="results directory of the first ours run")
+    e.add_argument("--after", type=Path, required=True, help="results directory of the second")
+    e.add_argument("--boot-seed", type=int, default=1, help="seed of the bootstrap")
     args = ap.parse_args(argv)
     try:
-        return {"run": cmd_run, "ours": cmd_ours, "table": cmd_table}[args.cmd](args)
+        return {"run": cmd_run, "ours": cmd_ours, "table": cmd_table, "effect": cmd_effect}[args.cmd](args)
     except BadInput as e:
         print(f"reference_sim.py: {e}", file=sys.stderr)
         return 2

@@ -8,7 +8,8 @@ robot is then just something in the way; the virtual force deliberately ignores 
 After a turn-away robots are not met again for the cooldown, so two robots that have just parted
 do not meet each other again while they are still in sensing range; with encounter_pair_flags the
 cooldown holds for the pair only (the reference simulator's per-pair flags) and a third robot can
-be met on the next step.
+be met on the next step; with encounter_pair_flags_multi as well, a robot holds the simulator's
+symmetric flag for every robot it met (pairflags.py).
 """
 
 from __future__ import annotations
@@ -53,6 +54,13 @@ from .layout import (
     STATE_WAIT_UNTIL_S,
     STATE_WALK_SINCE_S,
     WAIT_FORMULA_LINEAR,
+)
+from .pairflags import (
+    flag_all_met,
+    flags_at_wait_end,
+    highest_unflagged_sector,
+    start_cooldowns,
+    turn_away_sector_at_wait_end,
 )
 
 # What social_step() reports to the skeleton that called it.
@@ -111,6 +119,12 @@ def start_turn(state, target_heading_rad, after_encounter):
         state[STATE_IGNORE_ROBOTS_UNTIL_S] = math.inf
 
 
+@hot_jitable
+def multi_flags(params):
+    """True when the simulator's per-pair flags are held in their symmetric multi-flag form."""
+    return params.encounter_pair_flags_multi != 0.0 and params.encounter_pair_flags != 0.0
+
+
 @jitable
 def set_pair_flag(state, obs, params, sector):
     """encounter_pair_flags: the robot in `sector` was met now; the pair is not met again until
@@ -147,7 +161,10 @@ def meet_robot(state, obs, params, rand, sector):
         params.turn_max_rad - params.turn_min_rad
     )
     start_turn(state, obs[OBS_ODO_THETA_RAD] + sector_bearing_rad(sector) + turn, True)
-    set_pair_flag(state, obs, params, sector)
+    if multi_flags(params):
+        flag_all_met(state, obs, params)
+    else:
+        set_pair_flag(state, obs, params, sector)
     if on_cue(obs[OBS_FLOOR], params.cue_threshold):
         state[STATE_MODE] = MODE_WAIT
         state[STATE_WAIT_UNTIL_S] = obs[OBS_T_S] + wait_time_s(obs[OBS_FLOOR], params)
@@ -214,10 +231,17 @@ def turn_away_step(state, obs, params, cmd, u_angle):
     t = obs[OBS_T_S]
     if int(state[STATE_MODE]) == MODE_WAIT:
         state[STATE_MODE] = MODE_TURN
-        pair_flag_at_wait_end(state, obs, params)
+        multi = multi_flags(params)
+        if multi:
+            flags_at_wait_end(state, obs, params)
+        else:
+            pair_flag_at_wait_end(state, obs, params)
         state[STATE_PARTNER_ID] = NO_ROBOT
         if params.turn_away_in_range != 0.0:
-            k = highest_id_robot_sector(obs, params.encounter_range_m)
+            if multi:
+                k = turn_away_sector_at_wait_end(state, obs, params)
+            else:
+                k = highest_id_robot_sector(obs, params.encounter_range_m)
             if k >= 0:
                 turn = params.turn_min_rad + u_angle * (
                     params.turn_max_rad - params.turn_min_rad)
@@ -234,7 +258,11 @@ def turn_away_step(state, obs, params, cmd, u_angle):
         if state[STATE_RESUME_GOTO] != 0.0:
             state[STATE_RESUME_GOTO] = 0.0
             state[STATE_MODE] = MODE_GOTO
-        if state[STATE_IGNORE_ROBOTS_UNTIL_S] == math.inf:
+        if multi_flags(params):
+            start_cooldowns(state, t, params.encounter_cooldown_s)  # also flags met while waiting
+            if state[STATE_IGNORE_ROBOTS_UNTIL_S] == math.inf:
+                state[STATE_IGNORE_ROBOTS_UNTIL_S] = t  # the others can be met on the next step
+        elif state[STATE_IGNORE_ROBOTS_UNTIL_S] == math.inf:
             if params.encounter_pair_flags != 0.0:
                 state[STATE_IGNORE_ROBOTS_UNTIL_S] = t  # the others can be met on the next step
                 if state[STATE_PAIR_UNTIL_S] == math.inf:
@@ -264,10 +292,43 @@ def robot_to_meet(obs, mode, t_s, ignore_robots_until_s, encounter_range_m, part
     return nearest_robot_sector(obs, encounter_range_m, pair_id if t_s < pair_until_s else NO_ROBOT)
 
 
+@hot_jitable
+def robot_to_meet_multi(state, obs, mode, params):
+    """robot_to_meet with encounter_pair_flags_multi: the sector of the highest-ID robot in range
+    the robot holds no flag for, -1 when none; a waiting robot meets newcomers too (the
+    simulator's check runs for every pair, H:360-373), a turning one none."""
+    if mode == MODE_TURN:
+        return -1
+    if mode != MODE_WAIT and obs[OBS_T_S] < state[STATE_IGNORE_ROBOTS_UNTIL_S]:
+        return -1
+    return highest_unflagged_sector(state, obs, params.encounter_range_m)
+
+
 @jitable
 def social_active(mode, sector):
     """True when social_step has something to do: waiting, turning away or a robot to meet."""
     return mode == MODE_WAIT or mode == MODE_TURN or sector >= 0
+
+
+@jitable
+def meet_while_waiting(state, obs, params, rand, sector):
+    """A robot comes to one that waits; True when the wait had no partner (the two now wait
+    together, SRLA shares on this). With encounter_pair_flags_multi a waiting robot meets every
+    newcomer as the simulator's does: it flags them and they turn it (H:277-279, H:289-291)."""
+    started = False
+    if state[STATE_PARTNER_ID] == NO_ROBOT:
+        state[STATE_PARTNER_ID] = obs[OBS_RNB_ID + sector]
+        started = True
+    if multi_flags(params):
+        flag_all_met(state, obs, params)
+        turn = params.turn_min_rad + rand[RAND_ANGLE] * (params.turn_max_rad - params.turn_min_rad)
+        state[STATE_TURN_TARGET_RAD] = obs[OBS_ODO_THETA_RAD] + sector_bearing_rad(sector) + turn
+    else:
+        set_pair_flag(state, obs, params, sector)
+    state[STATE_RESUME_GOTO] = 0.0  # a meeting ends a suspended action (no reward)
+    state[STATE_ACTION] = -1.0
+    state[STATE_ACTION_ROW] = -1.0
+    return started
 
 
 @jitable
@@ -284,13 +345,7 @@ def social_step(state, obs, params, rand, cmd, sector):
     if mode != MODE_WAIT and mode != MODE_TURN:
         started = meet_robot(state, obs, params, rand, sector)
     elif mode == MODE_WAIT and sector >= 0:
-        # Waiting alone and a robot arrives: the two now wait together (SRLA shares on this).
-        state[STATE_PARTNER_ID] = obs[OBS_RNB_ID + sector]
-        set_pair_flag(state, obs, params, sector)
-        state[STATE_RESUME_GOTO] = 0.0  # a meeting ends a suspended action (no reward)
-        state[STATE_ACTION] = -1.0
-        state[STATE_ACTION_ROW] = -1.0
-        started = True
+        started = meet_while_waiting(state, obs, params, rand, sector)
     if int(state[STATE_MODE]) == MODE_WAIT and obs[OBS_T_S] < state[STATE_WAIT_UNTIL_S]:
         # Still waiting, the most common step of an aggregated swarm: answered without a call.
         cmd[CMD_V_M_S] = 0.0

@@ -124,7 +124,14 @@ STATE_LBA_HITS = STATE_LBA_VEC_ACROSS_M + LBA_MAX_LANDMARKS  # + k: returns from
 STATE_LBA_AIMED = STATE_LBA_HITS + LBA_MAX_LANDMARKS  # 1: the heading was last set by a return's aim
 STATE_EPS_SHARED = STATE_LBA_AIMED + 1
 STATE_EPS_SHARED_AT = STATE_EPS_SHARED + 1
-STATE_SIZE = STATE_EPS_SHARED_AT + 1
+# encounter_pair_flags_multi (the simulator's symmetric per-pair flags, R16, pairflags.py): slot
+# j < N_PAIR_FLAGS holds a robot met (NO_ROBOT none), when the pair met, and until when it is not
+# met again (inf: from the end of the turn-away)
+N_PAIR_FLAGS = N_RNB_SECTORS
+STATE_FLAG_ID = STATE_EPS_SHARED_AT + 1
+STATE_FLAG_SINCE_S = STATE_FLAG_ID + N_PAIR_FLAGS
+STATE_FLAG_UNTIL_S = STATE_FLAG_SINCE_S + N_PAIR_FLAGS
+STATE_SIZE = STATE_FLAG_UNTIL_S + N_PAIR_FLAGS
 
 # ---------------------------------------------------------------------------------------------
 # Parameters: a typed record (a numpy record, its dtype record_dtype() in params.py), built by

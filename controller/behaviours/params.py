@@ -130,6 +130,7 @@ BOUNDS = {
     "wait_when_blocked": (0.0, 1.0, "a switch"),
     "turn_away_in_range": (0.0, 1.0, "a switch"),
     "encounter_pair_flags": (0.0, 1.0, "a switch"),
+    "encounter_pair_flags_multi": (0.0, 1.0, "a switch"),
     "goto_aim_once": (0.0, 1.0, "a switch"),
     "act_on_any_landmark": (0.0, 1.0, "a switch"),
     "vdbe_sigma": (0.0, 1e6, "a Q-value difference scale (values are -1..255)"),
@@ -301,6 +302,15 @@ class BehaviourParams:
     #: its flag is set when the wait ends an even number of steps after the meeting and the
     #: partner is still in range, else clear. 0: for encounter_cooldown_s nobody is met
     encounter_pair_flags: float = packed(0.0, encode=lambda p: 1.0 if p.encounter_pair_flags else 0.0)
+    #: 1 (with encounter_pair_flags): the flags are the simulator's, one per pair (b61e1d7 H:46,
+    #: H:277-293, H:360-386): a robot meets every robot in range it holds no flag for, all at once,
+    #: and flags each (so a robot met by two at once holds two, and both partners hold the pair's),
+    #: turning from the one with the highest ID (the pair the simulator applies last); it goes on
+    #: meeting newcomers while it waits (they turn it); when the wait ends each flag follows its
+    #: pair's parity and it turns from the highest-ID robot in range it holds no flag for
+    #: (H:264-269, H:389-407). 0: one flag, for the robot met (the nearest)
+    encounter_pair_flags_multi: float = packed(
+        0.0, encode=lambda p: 1.0 if p.encounter_pair_flags_multi else 0.0)
     #: 1: LBA keeps one cue vector per landmark: seeing a landmark that has none makes the robot
     #: want one, learnt (the robot's position relative to the last landmark seen) when it meets a
     #: robot on the cue with no landmark in view (03d9b2e H:656-696, b61e1d7 H:505-545); 0: one

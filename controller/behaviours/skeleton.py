@@ -10,7 +10,15 @@ from __future__ import annotations
 
 from kobot.controller.jit import hot_jitable
 
-from .encounter import clear_social_outputs, on_cue, robot_to_meet, social_step, wait_blocked
+from .encounter import (
+    clear_social_outputs,
+    multi_flags,
+    on_cue,
+    robot_to_meet,
+    robot_to_meet_multi,
+    social_step,
+    wait_blocked,
+)
 from .goto import end_action
 from .layout import (
     MODE_GOTO,
@@ -42,6 +50,8 @@ def social_situation(state, params, obs):
     if obs[OBS_BLOCKED] != 0.0 and mode != MODE_WAIT and params.wait_when_blocked != 0.0:
         wait_blocked(state, obs, params)  # the move was not made: a forced wait
         mode = MODE_WAIT
+    if multi_flags(params):
+        return mode, robot_to_meet_multi(state, obs, mode, params)
     sector = robot_to_meet(obs, mode, obs[OBS_T_S], state[STATE_IGNORE_ROBOTS_UNTIL_S],
                            params.encounter_range_m, state[STATE_PARTNER_ID],
                            state[STATE_PAIR_ID], state[STATE_PAIR_UNTIL_S])

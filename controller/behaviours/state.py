@@ -12,6 +12,7 @@ from .layout import (
     CMD_PARTNER_ID,
     CMD_SIZE,
     MODE_WALK,
+    N_PAIR_FLAGS,
     N_RNB_SECTORS,
     NO_LANDMARK,
     NO_ROBOT,
@@ -23,6 +24,8 @@ from .layout import (
     STATE_ACTION,
     STATE_ACTION_ROW,
     STATE_EPS_SHARED,
+    STATE_FLAG_ID,
+    STATE_FLAG_UNTIL_S,
     STATE_IGNORE_ROBOTS_UNTIL_S,
     STATE_LAST_LM,
     STATE_LAST_REWARD,
@@ -56,6 +59,9 @@ def new_state():
     state[STATE_EPS_SHARED] = math.nan  # no smaller epsilon taken at a meeting (meet-average)
     for k in range(VDBE_MAX_STATES):
         state[STATE_VDBE_EPS + k] = 1.0  # VDBE starts exploring everywhere (the simulator's epsilon 1)
+    for j in range(N_PAIR_FLAGS):
+        state[STATE_FLAG_ID + j] = NO_ROBOT  # encounter_pair_flags_multi: no robot met
+        state[STATE_FLAG_UNTIL_S + j] = -math.inf
     return state
 
 
