@@ -98,13 +98,14 @@ def test_a_waiting_robot_meets_a_newcomer_keeps_its_partner_and_flags_both():
     assert flags_held(state, 10.0 + 2 * DT_S) == [3, 7]
 
 
-@pytest.mark.parametrize("newcomer_step, turns_from", [(3, 9), (2, 3)])
+@pytest.mark.parametrize("newcomer_step, turns_from", [(2, 9), (3, 3)])
 def test_leaving_a_wait_the_robot_turns_from_the_highest_id_in_range_whose_flag_is_clear(
         newcomer_step, turns_from):
     """Robot 3 met the robot at step 0 and robot 9 joined at `newcomer_step`; the wait ends at
-    step 237. A pair in range re-meets every second step, so at 237 robot 9's flag is clear when
-    it came at an odd step (the robot turns from it, the higher ID) and set when it came at an
-    even one (it met the robot now; the robot turns from robot 3, whose flag is clear)."""
+    step 237. A pair in range re-meets every second step, so at 237 robot 3's flag is clear (237
+    steps after the meeting) and robot 9's is clear when it came at an even step (the robot turns
+    from it, the higher ID) and set when it came at an odd one (it met the robot now and has
+    turned it; the robot then turns from robot 3, whose flag is clear)."""
     params = params_of(True)
     state, cmd, q = wait_with(params, 3)
     near = {0: (0.1, 3), 2: (0.12, 9)}  # robot 3 ahead, robot 9 to the left
