@@ -64,7 +64,8 @@ STRIP = [
 ]
 # behaviour switches read as params.<name>: replaced by 0.0 (off) wherever they are read
 SWITCHES = ("turn_and_move", "wait_when_blocked", "turn_away_in_range", "goto_aim_once",
-            "act_on_any_landmark", "encounter_pair_flags", "lba_vector_per_landmark",
+            "act_on_any_landmark", "encounter_pair_flags", "encounter_pair_flags_multi",
+            "lba_vector_per_landmark",
             "lba_drive_straight", "lba_forget_after_hits")
 
 RUN_ONE = """

@@ -122,7 +122,7 @@ def start_turn(state, target_heading_rad, after_encounter):
 @hot_jitable
 def multi_flags(params):
     """True when the simulator's per-pair flags are held in their symmetric multi-flag form."""
-    return params.encounter_pair_flags_multi != 0.0 and params.encounter_pair_flags != 0.0
+    return (params.encounter_pair_flags_multi != 0.0) & (params.encounter_pair_flags != 0.0)  # no branch
 
 
 @jitable
