@@ -20,6 +20,7 @@ from kobot.emulator.swarm import EmulatedSwarm
 from kobot.protocol.client import RnbClient
 from kobot.protocol.generated import rnb_map
 from kobot.protocol.transport import SMBusTransport
+from kobot.sim.irshare import frame_error_rate
 
 KEY = b"ir link loss measurement key 32b"
 
@@ -71,11 +72,18 @@ def main() -> None:
     sent = a.frames * (2 if a.third else 1)
     d = cs[1].read_block(rnb_map.Diagnostics)
     aborts = sum(swarm.boards.lib.kb_rnb_ir_aborts(swarm.boards.handle, i) for i in range(len(cs)))
+    senders = [0, 2] if a.third else [0]
+    attempts = sum(swarm.boards.lib.kb_rnb_ir_frames(swarm.boards.handle, i) for i in senders)
     print(f"symbol error rate {faults.ir_symbol_error_rate:g} per mark, payload {a.payload} B, "
           f"{'3 robots' if a.third else '2 robots'}")
     print(f"sent {sent}, received at B {got}, lost {sent - got} ({100 * (sent - got) / sent:.1f} %); "
           f"B: err_ir_crc {d.err_ir_crc}, err_ir_collision {d.err_ir_collision}, "
           f"err_ir_dropped {d.err_ir_dropped}; sender aborts {aborts}")
+    # per attempt (a sender resends a frame it aborted), the figure kobot.sim.irshare's
+    # frame-error rate models (docs/design/ir-link.md)
+    print(f"attempts {attempts}, failed {attempts - got} ({100 * (attempts - got) / attempts:.1f} %"
+          f" per attempt); the batch model's frame-error rate at this symbol-error rate "
+          f"{100 * frame_error_rate(a.payload, faults.ir_symbol_error_rate):.1f} %")
 
 
 if __name__ == "__main__":
