@@ -33,12 +33,16 @@ from pathlib import Path
 
 import numpy as np
 
-ABI_VERSION = 4  # 2: the motor model's own entry points (kb_motor_*); 3: kb_transfer; 4: kb_rnb_ir_*
+ABI_VERSION = 5  # 2: the motor model's own entry points (kb_motor_*); 3: kb_transfer; 4: kb_rnb_ir_*;
+#                 5: kb_rnb_skip_idle, kb_rnb_passes, kb_rnb_clock
 LLC, RNB = 0, 1
 PACKAGE_DIR = Path(__file__).resolve().parent
 ROOT = PACKAGE_DIR.parent
 SOURCES_FILE = PACKAGE_DIR / "native" / "sources.txt"
-CFLAGS = ["-std=c11", "-O2", "-fPIC", "-shared"]
+#: -DKOBOT_CRC16_BYTE_TABLE: the block check a byte at a time through a 512-byte table
+#: (firmware/common/kobot_crc.c; the boards' flash keeps the 32-byte nibble table): the same CRC,
+#: and every board seals each published block every tick
+CFLAGS = ["-std=c11", "-O2", "-DKOBOT_CRC16_BYTE_TABLE", "-fPIC", "-shared"]
 #: Tried first: the cores' many small functions across files (the RnB's decoders, the ToF
 #: driver's bus calls) inlined and called directly rather than through the PLT, which a shared
 #: library's default (every global function interposable) forbids. No floating-point or other
@@ -226,6 +230,9 @@ def _bind(lib: ctypes.CDLL) -> None:
         "kb_rnb_emitting": (I32, [P, U32]),
         "kb_rnb_own_id": (I32, [P, U32]),
         "kb_rnb_bursts": (U32, [P, U32]),
+        "kb_rnb_skip_idle": (None, [P, U32, I32]),
+        "kb_rnb_passes": (None, [P, U32, ctypes.POINTER(U32), ctypes.POINTER(U32)]),
+        "kb_rnb_clock": (None, [P, U32, ctypes.POINTER(U32)]),
         "kb_rnb_ir_symbol_error_ppm": (None, [P, U32, U32]),
         "kb_rnb_ir_symbol_errors": (U32, [P, U32]), "kb_rnb_ir_frames": (U32, [P, U32]),
         "kb_rnb_ir_aborts": (U32, [P, U32]),
@@ -241,6 +248,17 @@ def _bind(lib: ctypes.CDLL) -> None:
         f = getattr(lib, name)
         f.restype = res
         f.argtypes = args
+
+
+def unchecked(lib: ctypes.CDLL, name: str):
+    """A second handle on entry point ``name`` returning nothing, without ``argtypes``: for the
+    calls made every tick and every bus transaction, where ctypes' conversion of the declared
+    arguments cost more than the call itself (kb_transfer: 1.7 us with them, 0.6 us without).
+    The caller passes what C expects as it is: pointers as ``ctypes.c_void_p``, ctypes arrays or
+    pointers (or None), counts and indices as small Python ints (C ints)."""
+    fn = lib[name]  # a new function object: the checked binding (lib.<name>) stays as it is
+    fn.restype = None
+    return fn
 
 
 class NativeBoards:
@@ -278,14 +296,35 @@ class NativeBoards:
                 raise ValueError(f"{name}: need a C-contiguous {dtype.__name__} array of shape "
                                  f"{shape}, got {a.dtype} {a.shape}")
         self._bound = (travel_m, floor, rnb_range_m, rnb_class, rnb_other)  # keep them alive
-        self._args = (self.handle, *(a.ctypes.data for a in self._bound), self.moved_m.ctypes.data)
+        self._args = tuple(ctypes.c_void_p(p) for p in (
+            self.handle, *(a.ctypes.data for a in self._bound), self.moved_m.ctypes.data))
+        self._step = unchecked(self.lib, "kb_step")
 
     def step(self) -> np.ndarray:
         """One 20 ms tick of every board, from the bound arrays (:meth:`bind`). Returns the
         distance each track moved in the tick, (n, 2) metres, flattened."""
-        self.lib.kb_step(*self._args)
+        self._step(*self._args)
         self.ticks += 1
         return self.moved_m
+
+    def skip_idle_passes(self, on: bool) -> None:
+        """Whether the RnB cores' main loops skip their idle passes (the default: a pass with
+        nothing due changes nothing) or run every one (the reference the tests compare with)."""
+        for i in range(self.n):
+            self.lib.kb_rnb_skip_idle(self.handle, i, int(bool(on)))
+
+    def rnb_passes(self, i: int) -> tuple[int, int]:
+        """Robot ``i``'s RnB main-loop passes so far: (run, skipped as idle)."""
+        run, skipped = ctypes.c_uint32(), ctypes.c_uint32()
+        self.lib.kb_rnb_passes(self.handle, i, ctypes.byref(run), ctypes.byref(skipped))
+        return run.value, skipped.value
+
+    def rnb_clock(self, i: int) -> tuple[int, int, int, int]:
+        """When robot ``i``'s RnB loop acted: its clock (us, bus time included), its sensor-bus
+        transactions, the ring's refreshes and when the last one started (us)."""
+        out = (ctypes.c_uint32 * 4)()
+        self.lib.kb_rnb_clock(self.handle, i, out)
+        return tuple(out)
 
 
 class NativeMotor:
