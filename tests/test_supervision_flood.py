@@ -8,16 +8,13 @@ every command must be acknowledged (within the supervisor's own give-up times, 3
 ``stop``) and applied exactly once, none of the supervisor's datagrams may be refused by the
 flood's defences (the robot's own refusal counts by reason: junk is refused by the cheap checks
 alone, so a ``rate_limited``, ``over_budget`` or ``bad_mac`` count would be a command of ours
-dropped), and the control loop must keep its period. The acks' latencies are printed, not
-bounded: a loaded 2-core machine delays a process, not a robot (`kobot bench flood` measures
-them).
+dropped), and the robot must keep cycling under the flood (its cycle log grows). The acks'
+latencies and the median interval between cycles are printed, not bounded: a loaded 2-core
+machine delays a process, not a robot (`kobot bench flood` measures them).
 
-The period is read from the robot's own cycle log (``t_s`` of each cycle) and judged by the
-median interval between cycles over the ~3 s the robot runs under flood: a loaded 2-core machine
-delays a few cycles (the loop then skips slots), which moves the mean but not the median, while
-a loop that spends its cycles draining junk moves the median. Bound: within 10 % of 0.1 s, in
-one of at most two 3 s windows (the second only when the first missed: a loaded machine's bad
-moment is not the loop's fault, a loop slowed by the flood misses both).
+That the control loop keeps its *period* under a 30 000 pps flood is judged on the robot's own
+time instead (CPU time of its work plus the sleeps it asks for, which the machine's load does
+not move), in one process: the last test.
 """
 
 from __future__ import annotations
@@ -30,6 +27,7 @@ import socket
 import statistics
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -125,15 +123,10 @@ def test_stop_start_and_set_get_through_a_junk_flood_and_are_applied_once(robot,
             assert ack is not None, f"{op}: no acknowledgement at {rate_pps} junk pps"
             assert ack.ok, ack.error
             if op == "set":
-                # the robot runs under flood: its cycles are logged; a second window only
-                # when the first one's median was off (a loaded machine's bad moment)
-                for _window in range(2):
-                    n_before = len(_cycle_times(log))
-                    time.sleep(3.0)
-                    times = _cycle_times(log)[n_before:]
-                    median = statistics.median(b - a for a, b in itertools.pairwise(times))
-                    if abs(median - PERIOD_S) <= 0.1 * PERIOD_S:
-                        break
+                # the robot runs under flood for 3 s: its cycles are logged
+                n_before = len(_cycle_times(log))
+                time.sleep(3.0)
+                times = _cycle_times(log)[n_before:]
         assert ack.body["run"] == "stopped"
         out, _err = flood.communicate(timeout=30)
     finally:
@@ -157,5 +150,123 @@ def test_stop_start_and_set_get_through_a_junk_flood_and_are_applied_once(robot,
     assert {"rate_limited", "over_budget", "bad_mac", "malformed"}.isdisjoint(refused), refused
     # each of the three commands applied once (retries of one are answered, not re-applied)
     assert status["commands_applied"] - applied_before == 3, status
-    assert len(intervals) >= 10
-    assert abs(median - PERIOD_S) <= 0.1 * PERIOD_S, median
+    assert len(intervals) >= 10          # it kept cycling (its period: the test below)
+
+
+class _RobotTime:
+    """The robot's own time: the CPU time its thread spends on the robot's work plus the sleeps
+    its loop asks for. A loaded machine delays the process, not this clock; a loop that spends
+    its cycles on junk moves it. What the test itself does (the flood, the world) is excluded."""
+
+    def __init__(self) -> None:
+        self._cpu0 = time.thread_time()
+        self.slept_s = 0.0
+        self.excluded_s = 0.0
+
+    def __call__(self) -> float:
+        return time.thread_time() - self._cpu0 - self.excluded_s + self.slept_s
+
+    def excluding(self, work):
+        c0 = time.thread_time()
+        try:
+            return work()
+        finally:
+            self.excluded_s += time.thread_time() - c0
+
+
+def test_the_loop_keeps_its_period_through_30000_junk_datagrams_per_second(monkeypatch):
+    """The same robot as above, in one process on the robot's own time (``_RobotTime``): the
+    flood's datagrams arrive as that time passes (30 000 per second, random junk, as
+    tests/flood.py sends), the loop sleeps reading its socket (``drain_while_waiting``'s part
+    done here, the drain being the agent's own), and the cycles' times come from the loop's
+    clock, as its log's ``t_s`` do. Every interval between two cycles is the period (10 %): a
+    loop that spent its cycles draining junk would stretch them."""
+    import numpy as np
+
+    from kobot.controller import robot as robot_module
+    from kobot.controller.behaviours.params import BehaviourParams
+    from kobot.controller.robot import RobotController
+    from kobot.controller.supervised_controller import ControllerSupervision
+    from kobot.controller.supervision import SupervisionAgent
+    from kobot.emulator.emulated_run import EmulatedCamera
+    from kobot.emulator.swarm import EmulatedSwarm
+    from kobot.protocol.client import LlcClient, RnbClient
+    from kobot.protocol.transport import SMBusTransport
+
+    rate_pps, slice_s = 30_000, 0.02       # one world tick per slice
+    clock = _RobotTime()
+    swarm = EmulatedSwarm(1, seed=5)
+    bot = swarm.robots[0]
+    transport = SMBusTransport(bot.bus)
+    controller = RobotController(
+        LlcClient(transport, clock=clock), RnbClient(transport, clock=clock), algo="beeclust",
+        robot_id=bot.robot_id, params=BehaviourParams.for_robot(), seed=3,
+        camera=EmulatedCamera(bot), landmark_ids=[lm.aruco_id for lm in swarm.config.landmark_list()])
+    controller.start()
+    status_sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    status_sink.bind(("127.0.0.1", 0))
+    agent = SupervisionAgent(bot.robot_id, os.urandom(32), ControllerSupervision(controller),
+                             port=0, bind_address="127.0.0.1",
+                             status_destinations=[status_sink.getsockname()], broadcast=False,
+                             clock=clock)
+    rng = np.random.default_rng(5)
+    pool = [rng.bytes(int(n)) for n in rng.integers(20, 600, 512)]
+    floods = []
+    for _ in range(64):                    # 64 source ports, rotated
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        s.setblocking(False)
+        floods.append(s)
+    sent = [0]
+    start_s = clock()
+    world_s = [start_s]
+
+    def arrive() -> None:
+        """The flood's datagrams due by now on the robot's time, and the world's ticks."""
+        for k in range(sent[0], round(rate_pps * (clock() - start_s))):
+            try:
+                floods[k % 64].sendto(pool[k % 512], agent.address)
+            except BlockingIOError:
+                pass
+            sent[0] += 1
+        while world_s[0] + slice_s <= clock():
+            swarm.step()
+            world_s[0] += slice_s
+
+    cycle_times = []
+
+    def note(record, _note=agent.robot.note):
+        cycle_times.append(clock())
+        _note(record)
+
+    monkeypatch.setattr(agent.robot, "note", note)
+
+    def wait(sources, timeout_s, stop_event=None):
+        end = clock() + max(timeout_s, 0.0)
+        while (left := end - clock()) > 0:
+            step = min(slice_s, left)
+            clock.excluding(arrive)
+            c0 = time.thread_time()
+            for source in sources:
+                source.drain_ready()
+            # the drain ran inside the sleep: the sleep is what is left of the slice
+            clock.slept_s += max(step - (time.thread_time() - c0), 0.0)
+
+    monkeypatch.setattr(robot_module, "drain_while_waiting", wait)
+    stop = threading.Event()
+    try:
+        controller.run(stop, duration_s=3.0, clock=clock, supervisor=agent)
+    finally:
+        agent.close()
+        status_sink.close()
+        for s in floods:
+            s.close()
+    intervals = [b - a for a, b in itertools.pairwise(cycle_times)]
+    refused = {k: v for k, v in agent.stats.refused.items() if v}
+    print(f"\n{sent[0]} junk datagrams in {clock():.2f} s of the robot's time: {len(intervals)} "
+          f"intervals, longest {max(intervals) * 1e3:.1f} ms, refused {refused}, kernel drops "
+          f"{agent.stats.kernel_drops}")
+    assert sent[0] >= rate_pps * 2.9
+    assert agent.stats.received >= 0.9 * sent[0]     # the loop read the flood, it did not vanish
+    assert {"rate_limited", "over_budget", "bad_mac", "malformed"}.isdisjoint(refused), refused
+    assert len(intervals) >= 28
+    assert all(abs(dt - PERIOD_S) <= 0.1 * PERIOD_S for dt in intervals), intervals
