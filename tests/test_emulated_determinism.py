@@ -170,3 +170,19 @@ def test_a_failed_loopback_send_stops_the_run_loudly():
         assert a.send_stats.errors == 1
         with pytest.raises(LoopbackDeliveryError, match="robot 1: a Q-table send"):
             delivery.after_cycle(0)
+
+
+def test_kobot_run_says_in_one_line_that_a_table_was_not_delivered_and_exits_1(
+        late_delivery, monkeypatch, capsys):
+    from kobot.cli import main as cli
+    from kobot.emulator import loopback
+
+    late_delivery(0.0, drop=lambda data: True)       # every table lost on the way
+    # the guard of 10 s wall, shortened: LoopbackDelivery(links, guard_s, wall_clock)
+    monkeypatch.setattr(loopback.LoopbackDelivery.__init__, "__defaults__", (0.2, time.monotonic))
+    rc = cli.main(["run", "--emulate", "--robots", "2", "--algo", "srla", "--duration", "600",
+                   "--seed", "7", "--json"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 1
+    assert len(err) == 1 and err[0].startswith("kobot run: robot "), err
+    assert "not readable after 0.2 s of wall time" in err[0] and "Traceback" not in err[0]
