@@ -328,3 +328,39 @@ def test_the_lane_is_the_senders_own_address_only():
     # the unknown's MAC budget, as before (the partner's first contact took one)
     assert passed == comms.MAC_BURST - 1
     assert rx.stats.dropped["rate_limited"] == 1000 - comms.RATE_BURST
+
+
+def test_a_robots_link_hears_its_partner_through_2000_forged_pps_from_the_partners_address():
+    """The same through the robot's UDP link: on loopback the partner and the forger share the
+    address 127.0.0.1 (the forger rotates ports); the link's clock is virtual (10 Hz cycles)."""
+    clock = Clock()
+    rx = QTableLink(2, KEY, port=0, bind_address="127.0.0.1", expected_shape=(7, 6),
+                    clock=clock)
+    tx = QTableLink(1, KEY, port=0, bind_address="127.0.0.1", destinations=[rx.address],
+                    initial_sequence=initial_sequence(3))
+    forgers = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(8)]
+    rng = np.random.default_rng(9)
+    other_key = bytes(range(1, 33))
+    heard = 0
+    try:
+        tx.send(table(), waiting=True, partner_id=2)   # the partner is heard before the flood
+        rx.poll(budget_s=10.0)
+        assert rx.stats.accepted == 1
+        for cycle in range(50):             # 5 s at 10 Hz, 200 forgeries per cycle
+            clock.t += 0.1
+            for k in range(200):
+                claim = (1, initial_sequence(3) + int(rng.integers(1000, 2**32))) if k % 2 \
+                    else (7, 1000 + 200 * cycle + k)
+                forgers[k % 8].sendto(encode_message(other_key, *claim, table(9.0), waiting=True,
+                                                     partner_id=2), rx.address)
+            tx.send(table(), waiting=True, partner_id=2)
+            rx.poll(budget_s=10.0)            # this test's machine may be slow; the robot's is 5 ms
+            if rx.partner_table(1, max_age_s=0.05) is not None:
+                heard += 1
+    finally:
+        for s in forgers:
+            s.close()
+        tx.close()
+        rx.close()
+    assert heard == 50, rx.stats.as_dict()       # without the lane: 0 (the address bucket spent)
+    assert rx.stats.dropped["bad_mac"] <= comms.RATE_BURST + comms.RATE_PER_SOURCE_PER_S * 5.0
