@@ -97,7 +97,9 @@ def sim_cases():
     # (re-recorded when those three profiles took the simulator's per-pair meeting flags, R16:
     # a deliberate change of the profiles; every other case kept its digest; and again, 17 of their
     # long cases, when they took the simulator's wall rules, wall_clearance_m = 1 px and
-    # rnb_senses_walls = false, R35: every other case kept its digest)
+    # rnb_senses_walls = false, R35: every other case kept its digest; and again, their 24 long
+    # cases, when they took R16's symmetric multi-flag form, encounter_pair_flags_multi = 1, in the
+    # seventh session: every other case, the short ones of these profiles included, kept its digest)
     for label, profile in (("thesis-code", "thesis-code"), ("thesis-cases", "thesis-cases"),
                            ("rla-reference-mechanics", "rla-reference-now")):
         for algo in ALGOS:

@@ -326,8 +326,10 @@ def _meet_off_cue(params, partner_id=2):
 
 
 def test_with_pair_flags_a_robot_that_just_turned_from_one_robot_meets_a_third_on_the_next_step():
-    params = reference_params().to_record()
-    assert params.encounter_pair_flags == 1.0  # on in thesis-code
+    """The one-flag form (encounter_pair_flags_multi = 0); the simulator's multi-flag form, on in
+    thesis-code, is tests/test_pair_flags_multi.py."""
+    assert reference_params().encounter_pair_flags == 1.0  # on in thesis-code
+    params = reference_params(encounter_pair_flags_multi=0.0).to_record()
     state, q = _meet_off_cue(params)
     cmd = new_command()
     # next step: the robot it met (2) is still ahead, a third one (5) to its left
@@ -362,7 +364,7 @@ def test_a_pair_that_waited_together_meets_again_after_the_wait_when_it_ended_an
         wait_steps, partner_met_next):
     """In the simulator a pair waiting together re-meets every second step, so whether its flag is
     set when the wait ends (and the partner is not met on the next step) is the wait's parity."""
-    params = reference_params().to_record()
+    params = reference_params(encounter_pair_flags_multi=0.0).to_record()  # the one-flag form
     state, cmd, q = new_state(), new_command(), np.zeros((1, 1))
     t0 = 10.0
     behaviour_step(algo_code("beeclust"), state, q, params,
