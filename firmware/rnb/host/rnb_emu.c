@@ -48,10 +48,8 @@ static void note_wake(rnb_emu_t *e)
     rnb_sim_t *s = &e->sim;
     uint32_t now = s->bus.now_us;
     e->wake_valid = 0;
-    for (uint8_t k = 0; k < RNB_N_SECTORS; k++)
-        for (uint8_t i = 0; i < RNB_SIM_SOURCES; i++)
-            if (s->rx[k].src[i].active)
-                return;
+    if (s->sources_active)
+        return;
     uint32_t quiet = rnb_app_quiet_us(&s->app, now);
     if (quiet == 0u)
         return;

@@ -71,6 +71,7 @@ void rnb_sim_hear_frame(rnb_sim_t *s, uint8_t sector, uint8_t owner, const uint8
         if (src->active)
             continue;
         src->active = 1;
+        s->sources_active++;
         src->owner = owner;
         src->len = n;
         src->stopped = 0;
@@ -107,6 +108,7 @@ static void pump(rnb_sim_t *s, rnb_sim_receiver_t *r, uint32_t now)
             if (src->entry >= n_entries ||
                 (src->stopped && (int32_t)(src->entry_us - src->stop_us) >= 0)) {
                 src->active = 0;
+                s->sources_active--;
                 break;
             }
             uint32_t units = rnb_ird_units(src->bytes, src->len, src->entry);
@@ -139,7 +141,8 @@ void rnb_sim_feed_receivers(rnb_sim_t *s, uint32_t now)
 {
     for (uint8_t k = 0; k < RNB_N_SECTORS; k++) {
         rnb_sim_receiver_t *r = &s->rx[k];
-        pump(s, r, now);
+        if (s->sources_active)
+            pump(s, r, now);
         while (r->next < r->marks.n) {
             uint32_t edge = r->in_mark ? r->marks.end_us[r->next] : r->marks.start_us[r->next];
             if ((int32_t)(edge - now) > 0)
@@ -196,7 +199,8 @@ static uint32_t next_edge_before(rnb_sim_t *s, uint32_t now, uint32_t until)
 {
     for (uint8_t k = 0; k < RNB_N_SECTORS; k++) {
         rnb_sim_receiver_t *r = &s->rx[k];
-        pump(s, r, until);
+        if (s->sources_active)
+            pump(s, r, until);
         if (r->next >= r->marks.n)
             continue;
         uint32_t edge = r->in_mark ? r->marks.end_us[r->next] : r->marks.start_us[r->next];

@@ -41,6 +41,7 @@ typedef struct {
     rnb_tof_t tof;
     rnb_app_t app;
     rnb_sim_receiver_t rx[RNB_N_SECTORS];
+    uint8_t sources_active; /* data frames arriving, over every receiver (rx[].src[].active) */
     uint32_t rng;
     uint32_t last_tick_us;
     uint32_t bursts_emitted;
