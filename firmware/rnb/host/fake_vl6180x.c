@@ -262,7 +262,7 @@ static fake_vl6180x_t *find_chip(fake_bus_t *bus, uint8_t addr7)
     fake_vl6180x_t *found = 0;
     for (uint8_t i = 0; i < bus->n_chips; i++) {
         fake_vl6180x_t *c = &bus->chips[i];
-        if (c->enabled && c->booted && !c->dead && c->address == addr7) {
+        if (c->address == addr7 && c->enabled && c->booted && !c->dead) { /* address first: it rules most out */
             if (found)
                 bus->address_conflicts++;
             found = c;
