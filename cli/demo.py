@@ -85,10 +85,11 @@ def _batch(out: Path, duration_s: float | None, workers: int) -> None:
     (out / "demo.json").write_text(json.dumps(summary, indent=1))
 
 
-# The CPU time numba took here to compile the emulated world (17 s measured at load 13, 7 for
-# sense_world and 10 for the tick) and the batch simulator from an empty cache; on a loaded
-# machine the wait is longer; later runs load them at once
-COMPILE_ABOUT_S = {"emulator": 15, "sim": 35}
+# The CPU time numba took here to compile, from an empty cache, the emulated world (the tick and
+# the boards' inputs: 21.6 s with the process's start, load 6) and the batch simulator
+# (`warm_up()`: 126 s at load 6, 135 s at load 10; seventh session, docs/performance.md); on a
+# loaded machine the wait is longer; later runs load them at once
+COMPILE_ABOUT_S = {"emulator": 20, "sim": 120}
 
 
 def _compile_notice(what: str) -> None:
@@ -132,7 +133,7 @@ def compile_sim_if_cold() -> None:
 
 def _start_sim_compile() -> subprocess.Popen:
     """A second process that compiles the batch simulator when its cache is cold, while parts 1
-    and 2 run here (they use one core; the compile, ~35 s of CPU, takes the other): part 3 then
+    and 2 run here (they use one core; the compile, ~120 s of CPU, takes the other): part 3 then
     loads it. Even the look at the cache (importing the simulator) happens there, off the
     critical path; with a warm cache the process just ends."""
     return subprocess.Popen([sys.executable, "-c",
