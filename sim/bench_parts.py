@@ -176,7 +176,8 @@ def record(setup, trials: int, seed: int, every_steps: int, n_snapshots: int, re
             noisy = n_cols.size > 0
             snaps.append({"world": world.copy(), "sense": sense.copy(), "state": state.copy(),
                           "q": q.copy(), "cmd": cmd.copy(),
-                          "rand": upcoming(b_state, b_jumps, b_cols, rand.shape[-1]),
+                          "rand": (upcoming(b_state, b_jumps, b_cols, rand.shape[-1])
+                                   if b_cols.size else rand[:, :replay_steps].copy()),
                           "noise": (upcoming(n_state, n_jumps, n_cols, noise.shape[-1]) if noisy
                                     else noise.copy()),
                           "noisy": noisy, "first": first})

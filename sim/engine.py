@@ -211,14 +211,15 @@ def run_steps(algo, wparams, bparams, world, sense, state, q, cmd, v_left, v_rig
     on entry (the world refreshes it at the end of every step); each robot's record is its
     behaviour's observation.
 
-    With draws, the loop draws the uniforms itself from the trials' PCG64 states (sim/draws.py):
-    b_state (T, 2), b_jumps, b_cols the behaviour stream (RAND_PER_STEP per robot-step), n_state,
-    n_jumps, n_cols the world noise's (only the columns n_cols the world reads; none in a
-    world without noise); rand (T, 1, N, RAND_PER_STEP) and noise (T, 1, N, width, the unread
-    columns 0.5) are then the buffers they go into, refilled every step.
-    Without draws (replays of recorded draws), rand: (T, steps, N, RAND_PER_STEP) behaviour
-    uniforms; noise: (T, steps or 1, N, width) world uniforms (noise_per_step False: the single
-    slice is reused, e.g. quiet noise).
+    With draws, the loop draws uniforms itself from the trials' PCG64 states (sim/draws.py):
+    n_state (T, 2), n_jumps, n_cols the world noise's (only the columns n_cols the world reads;
+    none in a world without noise) into noise (T, 1, N, width; the unread columns 0.5),
+    refilled every step; and, when b_cols is not empty, b_state, b_jumps, b_cols the behaviour
+    stream's (RAND_PER_STEP per robot-step) into rand (T, 1, N, RAND_PER_STEP). With b_cols
+    empty, rand is (T, steps, N, RAND_PER_STEP) behaviour uniforms drawn before the call (all
+    three are drawn anyway, and numpy's fill costs no more than the loop's own steps).
+    Without draws (replays of recorded draws), rand as just said; noise: (T, steps or 1, N,
+    width) world uniforms (noise_per_step False: the single slice is reused, e.g. quiet noise).
     first_step: global index of the first step (time = index * dt_s at its start);
     sample_slot[s]: NAS sample to write at the end of step s, or -1;
     irp, irs, irc, qsnap, ir_rand: the IR link's parameters, state, counters, table snapshots
@@ -229,6 +230,7 @@ def run_steps(algo, wparams, bparams, world, sense, state, q, cmd, v_left, v_rig
     n = world.shape[2]
     aims_seen = wparams[P_UNWRAPPED_AIM_HEADINGS] != 0.0  # the world reads CMD_AIMED
     fill_noise = draws and n_cols.shape[0] > 0
+    draw_rand = draws and b_cols.shape[0] > 0
     # Trials never interact, so each runs all its steps before the next starts: one trial's
     # arrays stay in the cache for the whole chunk.
     for t in range(n_trials):
@@ -237,19 +239,18 @@ def run_steps(algo, wparams, bparams, world, sense, state, q, cmd, v_left, v_rig
         for s in range(n_steps):
             t_s = (first_step + s) * dt_s
             slot = sample_slot[s]
+            rs = rand[t, 0] if draw_rand else rand[t, s]
             if draws:
-                rs = rand[t, 0]
                 ntr = noise[t, 0]
                 if fill_noise:
                     for i in range(n):
                         D.draw_block(n_state[t], n_jumps[t], n_cols, ntr[i])
             else:
-                rs = rand[t, s]
                 ntr = noise[t, s] if noise_per_step else noise[t, 0]
             for i in range(n):
                 o = st[i]
                 c = cmd[t, i]
-                if draws:
+                if draw_rand:
                     D.draw_block(b_state[t], b_jumps[t], b_cols, rs[i])
                 observe(o, wt, i, t_s, dt_s)
                 behaviour_step(algo, state[t, i], q[t, i], bparams, o, rs[i], c)
@@ -425,12 +426,13 @@ def _run_chunks(setup: SimSetup, rs: RunState, nas, merges, sent_back, sample_at
     wparams = wcfg.pack()
     bparams = setup.behaviour_params.to_record(compiled=engine == "numba")
     code = algo_code(setup.algo)
-    chunk = max(1, min(_MAX_CHUNK_STEPS, _CHUNK_FLOATS // (n_trials * n)))
+    chunk = max(1, min(_MAX_CHUNK_STEPS, _CHUNK_FLOATS // (n_trials * n * RAND_PER_STEP)))
     step_fn = compiled_run_steps() if engine == "numba" else run_steps
-    # the uniforms are drawn in the loop, from the generators' states (sim/draws.py)
-    b_cols = np.arange(RAND_PER_STEP, dtype=np.int64)
-    b_state, b_jumps = D.stream_arrays(rs.behaviour_generators, RAND_PER_STEP, b_cols)
-    rand = np.zeros((n_trials, 1, n, RAND_PER_STEP))
+    # The behaviour's uniforms are filled by numpy before each chunk (a step may read any of the
+    # three, so all are drawn; the loop's own PCG64 steps cost no less, measured); the world's
+    # noise is drawn in the loop, only the columns the world reads (sim/draws.py).
+    b_cols = np.zeros(0, dtype=np.int64)
+    b_state, b_jumps = np.zeros((n_trials, 2), np.uint64), np.zeros((n_trials, 1, 4), np.uint64)
     if noisy:
         n_cols = np.asarray(wcfg.noise_columns_read, dtype=np.int64)
         n_state, n_jumps = D.stream_arrays(rs.noise_generators, nz_width, n_cols)
@@ -453,17 +455,22 @@ def _run_chunks(setup: SimSetup, rs: RunState, nas, merges, sent_back, sample_at
         chunk = min(chunk, int(trace_every_steps))
         record()
     total = setup.n_steps
+    rand = None
     while rs.steps_done < total:
         done = rs.steps_done
         k = min(chunk, total - done)
+        if rand is None or rand.shape[1] != k:
+            rand = np.empty((n_trials, k, n, RAND_PER_STEP))
+        # the same draws, in the same order, as g.random((k, n, RAND_PER_STEP)), in place
+        for t in range(n_trials):
+            rs.behaviour_generators[t].random(out=rand[t])
         ir = rs.ir
         ir_rand = ir.draw(k)
         step_fn(code, wparams, bparams, rs.world, rs.sense, rs.state, rs.q, rs.cmd, v_left,
                 v_right, rand, noise, False, done, setup.dt_s, sample_at[done:done + k], nas,
                 merges, sent_back, ir.params, ir.state, ir.counts, ir.snapshot, ir_rand,
                 True, b_state, b_jumps, b_cols, n_state, n_jumps, n_cols)
-        # the generators where g.random((k, n, width)) would have left them
-        D.store_states(rs.behaviour_generators, b_state)
+        # the noise generators where g.random((k, n, width)) would have left them
         if noisy:
             D.store_states(rs.noise_generators, n_state)
         rs.steps_done = done + k
