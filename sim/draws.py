@@ -9,6 +9,8 @@ wall reflection, 15-16 noise uniforms per robot-step, most of which the world ne
 thesis-code profile reads one: the reflection's). Here the loop steps the generators' own state
 itself and produces only the values it reads, jumping over the others; the state left behind is
 put back into the numpy generators, so a run continues (or resumes) exactly where numpy would be.
+The simulator does this for the world noise; the behaviour's three uniforms, all drawn anyway,
+numpy still fills (the loop's own steps measured no cheaper: docs/performance.md).
 
 PCG64 (O'Neill's PCG XSL RR 128/64, as numpy implements it): a 128-bit LCG
 ``s <- M s + inc (mod 2**128)``; each draw steps first, then outputs ``rotr64(hi ^ lo, hi >> 58)``,
