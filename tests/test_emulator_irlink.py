@@ -91,35 +91,46 @@ def test_a_robot_in_between_blocks_the_line_of_sight_and_out_of_range_hears_noth
     assert received(swarm, d) == []
 
 
-def test_senders_waiting_on_a_busy_channel_collide_back_off_and_every_frame_arrives():
+def test_senders_on_a_busy_channel_back_off_and_only_one_that_talked_over_a_frame_misses_it():
     # three robots that all see each other. Robot 0 sends; while its frame is on air robots 1
     # and 2 queue one each: both wait for the channel, then draw a back-off; equal draws start
     # together, see each other's carrier in their own spaces, abort and retry with a doubled
-    # window.
+    # window. Two starts a sensing delay apart end otherwise: the first starter senses the
+    # second's carrier in its first space and aborts, the second, already past its own first
+    # space when the first stops, goes on, and its frame reaches every robot but the one that
+    # was emitting over its header (a sender cannot hear while it emits, and frames are not
+    # acknowledged): a frame is missed only by a robot that aborted its own frame then.
     r = 0.1
     poses = [(0.7 + r * math.cos(a), 1.4 + r * math.sin(a), a + math.pi)
              for a in (0.0, 2 * math.pi / 3, 4 * math.pi / 3)]
     swarm = EmulatedSwarm(3, seed=6, faults=CLEAN, poses=poses)
     cs = clients(swarm)
     ids = [rb.robot_id for rb in swarm.robots]
+
+    def aborts():
+        return [swarm.boards.lib.kb_rnb_ir_aborts(swarm.boards.handle, i) for i in range(3)]
+
     run(swarm, cs, 0.3)
-    sent = [[] for _ in cs]
-    got = [[] for _ in cs]
+    missed = []
     for rnd in range(16):
-        sent[0].append(send(cs[0], ids[0], rnd, bytes(40)).sequence)
+        sent = [send(cs[0], ids[0], rnd, bytes(40)).sequence]
+        before = aborts()
         run(swarm, cs, 0.1)
         for i in (1, 2):
-            sent[i].append(send(cs[i], ids[i], 100 * i + rnd, bytes([i]) * 40).sequence)
+            sent.append(send(cs[i], ids[i], 100 * i + rnd, bytes([i]) * 40).sequence)
         run(swarm, cs, 1.2)
+        lost_the_contention = [a > b for a, b in zip(aborts(), before)]
         for i, c in enumerate(cs):
-            got[i] += [(f.robot_id, f.sequence) for f, _ in received(swarm, c)]
-    for i in range(3):
-        want = sorted((ids[j], q) for j in range(3) if j != i for q in sent[j])
-        assert sorted(got[i]) == want
+            got = sorted((f.robot_id, f.sequence) for f, _ in received(swarm, c))
+            want = sorted((ids[j], sent[j]) for j in range(3) if j != i)
+            assert set(got) <= set(want) and len(got) == len(set(got))
+            for frame in set(want) - set(got):
+                assert lost_the_contention[i], (rnd, i, frame)
+                missed.append((rnd, i, frame))
+    assert len(missed) <= 2, missed  # of 96 frame deliveries
     diag = [c.read_block(rnb_map.Diagnostics) for c in cs]
-    aborts = [swarm.boards.lib.kb_rnb_ir_aborts(swarm.boards.handle, i) for i in range(3)]
-    assert sum(aborts) >= 1
-    assert sum(d.err_ir_collision for d in diag) >= sum(aborts)  # each abort counted by its sender
+    assert sum(aborts()) >= 1
+    assert sum(d.err_ir_collision for d in diag) >= sum(aborts())  # each abort counted by its sender
     assert all(d.err_ir_dropped == 0 for d in diag)
     assert any(c.read_telemetry().status & S.IR_COLLIDED for c in cs)
 

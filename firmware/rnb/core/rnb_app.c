@@ -134,6 +134,8 @@ static int data_link_poll(rnb_app_t *app, uint32_t now_us, int id_busy)
     }
 }
 
+static int start_burst(rnb_app_t *app, uint32_t now_us);
+
 int rnb_app_ir_poll(rnb_app_t *app, uint32_t now_us)
 {
     int busy = 0;
@@ -147,12 +149,31 @@ int rnb_app_ir_poll(rnb_app_t *app, uint32_t now_us)
     if (data != RNB_APP_IR_NONE)
         return data;
     app->tx.enabled = app->emitter_enable;
+    if (app->link.jam_owed) {
+        /* a data frame broke at a receiver here (noise, or two senders): its sender may still
+         * be on air; the own ID burst now, off schedule, makes it sense a collision and retry
+         * (frames are not acknowledged: a receiver that stays silent loses the frame) */
+        app->link.jam_owed = 0;
+        if (app->emitter_enable && !rnb_link_on_air(&app->link) &&
+            !before_guard_end(now_us, app->burst_until_us))
+            return start_burst(app, now_us);
+    }
     /* Own data frame on air: the ID schedule sees a busy channel and skips its slot. */
     /* ... and the same guard after a data frame, own or aborted, before an ID burst */
     int data_recent = before_guard_end(now_us, app->link.tx.on_air_until_us);
-    busy |= rnb_link_rx_busy(&app->link) || rnb_link_on_air(&app->link) || data_recent;
+    /* ... and the data path's listen-before-talk silence: a mark on any receiver in the last
+     * 8 T, though no decoder took it (the rest of a frame that noise broke here) */
+    int marks_recent = now_us - app->link.last_activity_us < RNB_IRD_LBT_IDLE_US;
+    busy |= rnb_link_rx_busy(&app->link) || rnb_link_on_air(&app->link) || data_recent ||
+            marks_recent;
     if (!rnb_ir_tx_poll(&app->tx, now_us, busy))
         return RNB_APP_IR_NONE;
+    return start_burst(app, now_us);
+}
+
+/* The own ID burst from now: encoded, its end kept, the own decoders blanked through it. */
+static int start_burst(rnb_app_t *app, uint32_t now_us)
+{
     rnb_link_id_sent(&app->link);
     app->burst_len = rnb_ir_encode(app->own_id, app->burst_us);
     uint32_t length = 0;

@@ -100,6 +100,7 @@ int rnb_link_poll_rx(rnb_link_t *l, uint8_t sector, uint32_t now_us, uint8_t own
         }
         return -1;
     case RNB_IRD_BROKEN:
+        l->jam_owed = 1;
         if (first_bad(l, 1, now_us)) {
             inc(&l->err_collision);
             l->raised_collided = 1;

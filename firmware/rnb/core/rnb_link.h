@@ -35,6 +35,8 @@ typedef struct {
     uint8_t n_inbox;
     uint8_t next_tag;
     uint8_t id_owed;          /* an ID burst must go out before the next data frame */
+    uint8_t jam_owed;         /* a frame broke here mid-way: answer with a burst now, which its
+                               * sender, still on air, senses as a collision and retries */
     uint8_t last_sender, last_seq;
     uint16_t last_crc;
     uint32_t last_rx_us;      /* dedupe: one frame decoded by several receivers */

@@ -301,8 +301,103 @@ static void the_id_goes_out_after_the_microsecond_clock_passes_2_to_the_31(void)
     CHECK_EQ(app.tx.bursts_deferred, 0);
 }
 
+/* Polls every 100 us from *now to the end of the next ID slot (then *now is there), with
+ * marks of 1 T every 3 T whose last one ends 1 T before the slot (with_marks); returns the
+ * bursts sent. */
+static uint32_t bursts_around_the_slot(rnb_app_t *app, uint32_t *now, int with_marks)
+{
+    const uint32_t T = RNB_IR_T_US;
+    uint32_t slot = *now + rnb_ir_tx_quiet_us(&app->tx, *now);
+    uint32_t mark = slot - 11u * T, bursts = 0, t = *now;
+    for (; t < slot + RNB_IR_SLOT_US; t += 100u) {
+        while (with_marks && mark + T <= t && mark < slot - T) {
+            rnb_app_ir_edge(app, 2, mark, 1);
+            rnb_app_ir_edge(app, 2, mark + T, 0);
+            mark += 3u * T;
+        }
+        bursts += rnb_app_ir_poll(app, t) == RNB_APP_IR_BURST;
+    }
+    *now = t;
+    return bursts;
+}
+
+/* Marks that no decoder takes for a burst or a frame (what is left of a data frame broken here
+ * once its sender has finished, or a stray carrier) still hold the scheduled ID burst until
+ * every receiver has been quiet for 8 T, as a data frame waits (listen before talk). */
+static void the_id_burst_waits_for_8_t_of_silence_after_any_mark(void)
+{
+    static rnb_app_t app;
+    uint32_t now = 3000000u;
+    rnb_app_init(&app, NULL, 0, now);
+    CHECK_EQ(bursts_around_the_slot(&app, &now, 0), 1); /* the schedule under way */
+    uint32_t deferred = app.tx.bursts_deferred;
+    CHECK_EQ(bursts_around_the_slot(&app, &now, 1), 0);
+    CHECK_EQ(app.tx.bursts_deferred, deferred + 1u);
+    CHECK(!rnb_link_rx_busy(&app.link)); /* no decoder was inside anything at the slot */
+    CHECK_EQ(bursts_around_the_slot(&app, &now, 0), 1); /* silence: the next slot's burst */
+}
+
+/* A data frame that breaks at this board's receiver (here one mark 3 T long, mid-frame) is
+ * answered at once with the board's ID burst, off its schedule, while the sender is still on
+ * air: the sender senses the carrier in its spaces, aborts and retries (frames are not
+ * acknowledged; a receiver that stayed silent would lose the frame). A frame heard whole is
+ * not answered. */
+static uint32_t play_frame(rnb_app_t *rx, const uint8_t *f, uint8_t n, uint32_t t0,
+                           uint16_t broken_mark, uint32_t *burst_at)
+{
+    uint32_t t = t0, poll = t0;
+    uint16_t mark = 0;
+    *burst_at = 0;
+    for (uint16_t i = 0; i < RNB_IRD_ENTRIES(n); i++) {
+        uint32_t d = rnb_ird_units(f, n, i) * RNB_IR_T_US;
+        for (; poll < t; poll += 100u)
+            if (rnb_app_ir_poll(rx, poll) == RNB_APP_IR_BURST && !*burst_at)
+                *burst_at = poll;
+        if ((i & 1u) == 0) {
+            rnb_app_ir_edge(rx, 1, t, 1);
+            rnb_app_ir_edge(rx, 1, t + d + (mark == broken_mark ? 2u * RNB_IR_T_US : 0u), 0);
+            mark++;
+        }
+        t += d;
+    }
+    for (; poll < t + 3000u; poll += 100u) /* the stop mark's result */
+        if (rnb_app_ir_poll(rx, poll) == RNB_APP_IR_BURST && !*burst_at)
+            *burst_at = poll;
+    return t;
+}
+
+static void a_frame_that_breaks_here_is_answered_at_once_so_its_sender_retries(void)
+{
+    static rnb_app_t sender, receiver;
+    uint32_t now = 2000000u;
+    rnb_app_init(&sender, NULL, 0, now);
+    rnb_app_init(&receiver, NULL, 0, now);
+    rnb_ir_outbox_t o = {0};
+    o.ir_tx_send = 1;
+    o.ir_tx_seq = 3;
+    o.ir_tx_len = 40;
+    rnb_link_outbox(&sender.link, (const uint8_t *)&o, 7);
+    while (rnb_app_ir_poll(&sender, now) != RNB_APP_IR_DATA)
+        now += 100u;
+    uint8_t n;
+    const uint8_t *f = rnb_app_data_frame(&sender, &n);
+    uint32_t burst_at, end;
+    end = play_frame(&receiver, f, n, now + 5000u, 0xFFFFu, &burst_at);
+    CHECK_EQ(burst_at, 0); /* whole: no answer (the 8 T rule kept the ID slots off it too) */
+    CHECK_EQ(receiver.link.frames_received, 1);
+    uint32_t start = end + 200000u;
+    end = play_frame(&receiver, f, n, start, 60, &burst_at);
+    CHECK(burst_at > start && burst_at < end);
+    uint32_t mark_60 = start; /* the broken mark's start: the sum of the first 120 entries */
+    for (uint16_t i = 0; i < 120u; i++)
+        mark_60 += rnb_ird_units(f, n, i) * RNB_IR_T_US;
+    CHECK(burst_at >= mark_60 && burst_at <= mark_60 + 4u * RNB_IR_T_US + 1000u);
+}
+
 void test_app_suite(void)
 {
+    the_id_burst_waits_for_8_t_of_silence_after_any_mark();
+    a_frame_that_breaks_here_is_answered_at_once_so_its_sender_retries();
     a_board_that_sleeps_when_quiet_scans_emits_and_hears_as_one_that_spins();
     the_board_stays_awake_while_ir_needs_it();
     the_id_goes_out_after_the_microsecond_clock_passes_2_to_the_31();
