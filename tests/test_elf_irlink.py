@@ -79,9 +79,14 @@ def test_noise_on_the_envelope_is_refused_by_the_image_and_flagged():
     from kobot.protocol.generated import rnb_map
     swarm, (a, b) = _setup(2, FACING, rate=0.03, seed=4)
     _run(swarm, (a, b), 0.2)
-    sent = [_send(a, swarm.robots[0].robot_id, seq, bytes(range(40))) for seq in (1, 2)]
-    _run(swarm, (a, b), 1.4)
-    got = [f for f, _ in _received(swarm, b)]  # whatever arrives checks out (MAC, CRC)
+    # four frames, two at a time (the outbox's depth): a frame broken inside its 4-byte header
+    # (the first 16 marks: 38 % at this rate) is not a frame to the receiver and counts nowhere;
+    # one broken later is refused, counted and answered (its sender retries)
+    sent, got = [], []
+    for batch in ((1, 2), (3, 4)):
+        sent += [_send(a, swarm.robots[0].robot_id, seq, bytes(range(40))) for seq in batch]
+        _run(swarm, (a, b), 1.4)
+        got += [f for f, _ in _received(swarm, b)]  # whatever arrives checks out (MAC, CRC)
     assert all(f in sent for f in got)
     assert len(got) < len(sent)  # at 3 % per mark a 50-byte frame (201 marks) rarely survives
     d = b.read_block(rnb_map.Diagnostics)

@@ -324,17 +324,20 @@ static uint32_t bursts_around_the_slot(rnb_app_t *app, uint32_t *now, int with_m
 /* Marks that no decoder takes for a burst or a frame (what is left of a data frame broken here
  * once its sender has finished, or a stray carrier) still hold the scheduled ID burst until
  * every receiver has been quiet for 8 T, as a data frame waits (listen before talk). */
+/* The two IR tests' boards (one pair of statics: the QEMU test image's RAM is small) */
+static rnb_app_t ir_boards[2];
+
 static void the_id_burst_waits_for_8_t_of_silence_after_any_mark(void)
 {
-    static rnb_app_t app;
+    rnb_app_t *a = &ir_boards[0];
     uint32_t now = 3000000u;
-    rnb_app_init(&app, NULL, 0, now);
-    CHECK_EQ(bursts_around_the_slot(&app, &now, 0), 1); /* the schedule under way */
-    uint32_t deferred = app.tx.bursts_deferred;
-    CHECK_EQ(bursts_around_the_slot(&app, &now, 1), 0);
-    CHECK_EQ(app.tx.bursts_deferred, deferred + 1u);
-    CHECK(!rnb_link_rx_busy(&app.link)); /* no decoder was inside anything at the slot */
-    CHECK_EQ(bursts_around_the_slot(&app, &now, 0), 1); /* silence: the next slot's burst */
+    rnb_app_init(a, NULL, 0, now);
+    CHECK_EQ(bursts_around_the_slot(a, &now, 0), 1); /* the schedule under way */
+    uint32_t deferred = a->tx.bursts_deferred;
+    CHECK_EQ(bursts_around_the_slot(a, &now, 1), 0);
+    CHECK_EQ(a->tx.bursts_deferred, deferred + 1u);
+    CHECK(!rnb_link_rx_busy(&a->link)); /* no decoder was inside anything at the slot */
+    CHECK_EQ(bursts_around_the_slot(a, &now, 0), 1); /* silence: the next slot's burst */
 }
 
 /* A data frame that breaks at this board's receiver (here one mark 3 T long, mid-frame) is
@@ -368,25 +371,25 @@ static uint32_t play_frame(rnb_app_t *rx, const uint8_t *f, uint8_t n, uint32_t 
 
 static void a_frame_that_breaks_here_is_answered_at_once_so_its_sender_retries(void)
 {
-    static rnb_app_t sender, receiver;
+    rnb_app_t *sender = &ir_boards[0], *receiver = &ir_boards[1];
     uint32_t now = 2000000u;
-    rnb_app_init(&sender, NULL, 0, now);
-    rnb_app_init(&receiver, NULL, 0, now);
+    rnb_app_init(sender, NULL, 0, now);
+    rnb_app_init(receiver, NULL, 0, now);
     rnb_ir_outbox_t o = {0};
     o.ir_tx_send = 1;
     o.ir_tx_seq = 3;
     o.ir_tx_len = 40;
-    rnb_link_outbox(&sender.link, (const uint8_t *)&o, 7);
-    while (rnb_app_ir_poll(&sender, now) != RNB_APP_IR_DATA)
+    rnb_link_outbox(&sender->link, (const uint8_t *)&o, 7);
+    while (rnb_app_ir_poll(sender, now) != RNB_APP_IR_DATA)
         now += 100u;
     uint8_t n;
-    const uint8_t *f = rnb_app_data_frame(&sender, &n);
+    const uint8_t *f = rnb_app_data_frame(sender, &n);
     uint32_t burst_at, end;
-    end = play_frame(&receiver, f, n, now + 5000u, 0xFFFFu, &burst_at);
+    end = play_frame(receiver, f, n, now + 5000u, 0xFFFFu, &burst_at);
     CHECK_EQ(burst_at, 0); /* whole: no answer (the 8 T rule kept the ID slots off it too) */
-    CHECK_EQ(receiver.link.frames_received, 1);
+    CHECK_EQ(receiver->link.frames_received, 1);
     uint32_t start = end + 200000u;
-    end = play_frame(&receiver, f, n, start, 60, &burst_at);
+    end = play_frame(receiver, f, n, start, 60, &burst_at);
     CHECK(burst_at > start && burst_at < end);
     uint32_t mark_60 = start; /* the broken mark's start: the sum of the first 120 entries */
     for (uint16_t i = 0; i < 120u; i++)
