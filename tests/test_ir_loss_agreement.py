@@ -2,10 +2,9 @@
 
 The two count different things unless one is careful: the batch model (kobot.sim.irshare) loses
 a frame *attempt* with ``1 - (1 - p)^marks`` and sends it again; the emulated boards' sender
-aborts and resends a frame when it senses a collision, and a frame broken by noise often ends in
-one (the receiver's decoder gives up and its ID burst goes out over the rest of the frame, the
-#26 residual in docs/design/ir-link.md), so of the frames queued far fewer are lost in the end
-(0.9 % at 1e-4, 11 % at 1e-3) than attempts fail. Per attempt the two agree: the emulator's
+aborts and resends a frame when it senses a collision, and a frame broken by noise after its
+header ends in one (the receiver answers it at once with its ID burst, docs/design/ir-link.md),
+so of the frames queued far fewer are lost in the end than attempts fail. Per attempt the two agree: the emulator's
 attempts fail as often as the model's frame-error rate says, plus the collisions the link has
 without any noise (its ID bursts against the frames; measured here at rate 0).
 """
