@@ -31,7 +31,7 @@ import math
 import numpy as np
 
 from kobot.controller.geometry import wrap_angle_rad
-from kobot.controller.jit import hot_jitable, jitable
+from kobot.controller.jit import jitable
 from kobot.world.config import (
     P_ARENA_H_M,
     P_ARENA_W_M,
@@ -55,11 +55,12 @@ from kobot.world.layout import (
 )
 
 
-@hot_jitable
+@jitable
 def _count_within(xs, ys, lo, hi, x, y, d2):
     """How many robots j in [lo, hi) have (xs[j], ys[j]) within sqrt(d2) of (x, y): a count
     without branches over an unsigned index, which the compiler runs four robots at a time
-    (see world.sensors.near_count)."""
+    (see world.sensors.near_count). Not inlined at numba's level: inside block_moves' branch
+    that made numba warn (NumbaIRAssumptionWarning, a variable out of scope)."""
     count = 0
     for j in range(lo, hi):
         u = np.uint64(j)
