@@ -25,11 +25,17 @@ here too, as three switches (off by default; docs/design/fidelity.md R35):
 - ``lba_drive_straight``: the return heads once for landmark + vector and drives straight on;
   there is no arrival and the cue does not end it: a meeting (which ends it, in skeleton.social_turn) or a
   hit does.
+- ``lba_aim_on_meeting``: a meeting ends the return and, if the robot sees a landmark with a
+  vector, aims it there in the same step, waiting or not (the aim replaces the turn-away of a
+  robot that walks on; a waiting robot's return is armed to run from the wait's end, heading
+  the aim unless the wait's end turns it away from a robot in range).
 - ``lba_forget_after_hits``: every return that ends in a hit adds one to the count of the last
   landmark seen, never reset; at the limit that landmark's memory is forgotten.
 """
 
 from __future__ import annotations
+
+import math
 
 from kobot.controller.jit import hot_jitable, jitable
 
@@ -46,6 +52,7 @@ from .goto import (
     landmark_in_odometry,
     start_goto,
     start_steering,
+    target_in_robot_frame,
 )
 from .layout import (
     CMD_AIMED,
@@ -53,8 +60,11 @@ from .layout import (
     CMD_V_M_S,
     LBA_MAX_LANDMARKS,
     MODE_GOTO,
+    MODE_WAIT,
+    MODE_WALK,
     NO_LANDMARK,
     OBS_LM_INDEX,
+    OBS_ODO_THETA_RAD,
     OBS_ODO_X_M,
     OBS_ODO_Y_M,
     OBS_WALL_HIT,
@@ -77,6 +87,7 @@ from .layout import (
     STATE_SEEN_LM_NORMAL_RAD,
     STATE_SEEN_LM_X_M,
     STATE_SEEN_LM_Y_M,
+    STATE_TURN_TARGET_RAD,
 )
 from .skeleton import begin_step, end_step, social_situation, social_turn
 from .walk import walk_step
@@ -220,6 +231,34 @@ def lba_met_robot(state, obs, params, cue):
 
 
 @jitable
+def lba_aim_after_meeting(state, obs, params, cmd, cue):
+    """lba_aim_on_meeting: a robot met one this step (its return, if any, ended) and sees a
+    landmark with a vector: it aims at once (the simulator resets checkArrived at every meeting
+    and its LBA pass, after the meetings, aims any robot so reset, waiting or not: 03d9b2e
+    H:419-434, H:665-677). Only where the turn-away took no step (turn_and_move)."""
+    if params.lba_aim_on_meeting == 0.0 or params.lba_vector_per_landmark == 0.0:
+        return
+    mode = int(state[STATE_MODE])
+    if mode != MODE_WALK and mode != MODE_WAIT:
+        return
+    start, tx, ty = return_target(state, obs, params, cue)
+    if not start:
+        return
+    start_goto(state, tx, ty, obs, params)
+    if mode == MODE_WAIT:  # armed: it runs from the wait's end (turn_away_step resumes it)
+        state[STATE_MODE] = MODE_WAIT
+        state[STATE_RESUME_GOTO] = 1.0
+        gx, gy, _ = target_in_robot_frame(state, obs)
+        if gy != 0.0 or gx < 0.0:
+            state[STATE_TURN_TARGET_RAD] = obs[OBS_ODO_THETA_RAD] + math.atan2(gy, gx)
+        else:
+            state[STATE_TURN_TARGET_RAD] = obs[OBS_ODO_THETA_RAD]
+        return
+    cmd[CMD_V_M_S], cmd[CMD_OMEGA_RAD_S] = aim_at_target(state, obs, params)
+    state[STATE_LBA_AIMED] = AIMED_NOW
+
+
+@jitable
 def return_target(state, obs, params, cue):
     """(start, x, y): whether a return starts now, and the odometric spot it heads for."""
     lm = int(obs[OBS_LM_INDEX])
@@ -291,6 +330,7 @@ def step(state, q, params, obs, rand, cmd):
         social_turn(state, params, obs, rand, cmd, mode, sector)
         if sector >= 0:
             lba_met_robot(state, obs, params, cue)  # (lba_vector_per_landmark) learn here
+            lba_aim_after_meeting(state, obs, params, cmd, cue)
     else:
         lba_free_step(state, obs, params, rand, cmd, cue)
     lba_report_aim(state, obs, cmd)

@@ -137,6 +137,7 @@ BOUNDS = {
     "lba_vector_per_landmark": (0.0, 1.0, "a switch"),
     "lba_drive_straight": (0.0, 1.0, "a switch"),
     "lba_forget_after_hits": (0.0, 1e6, "a count of hits (0: never forget)"),
+    "lba_aim_on_meeting": (0.0, 1.0, "a switch"),
 }
 #: tighter bounds where a parameter is a fact of the Kobot-T (`kobot run`, its configs, `kobot
 #: swarm set`): what the tracks can do (protocol/robot.toml)
@@ -325,6 +326,13 @@ class BehaviourParams:
     #: times in all (the count is never reset: the simulator's Etol = 4, 03d9b2e H:140,
     #: H:488-494); 0: never forgotten
     lba_forget_after_hits: float = 0.0
+    #: 1 (with lba_vector_per_landmark): every meeting ends the return, and a robot that met one
+    #: while it sees a landmark with a vector aims at it in that same step, waiting or not: the
+    #: aim replaces the turn-away of a robot that walks on, and a waiting robot's return is armed
+    #: to run from the wait's end (03d9b2e H:419-422, H:431-434 reset checkArrived at every
+    #: meeting; H:665-677 aims any robot with it reset; b61e1d7 H:282-285, H:294-297, H:514-526);
+    #: 0: the return starts on the next free step after the turn-away, and not while waiting
+    lba_aim_on_meeting: float = packed(0.0, encode=lambda p: 1.0 if p.lba_aim_on_meeting else 0.0)
 
     def __post_init__(self):
         # Values from TOML or a caller may be ints or strings: coerce each field to its kind
