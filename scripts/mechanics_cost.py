@@ -66,7 +66,7 @@ STRIP = [
 SWITCHES = ("turn_and_move", "wait_when_blocked", "turn_away_in_range", "goto_aim_once",
             "act_on_any_landmark", "encounter_pair_flags", "encounter_pair_flags_multi",
             "lba_vector_per_landmark",
-            "lba_drive_straight", "lba_forget_after_hits")
+            "lba_drive_straight", "lba_forget_after_hits", "lba_aim_on_meeting")
 
 RUN_ONE = """
 import json, sys, time
