@@ -99,7 +99,10 @@ def sim_cases():
     # long cases, when they took the simulator's wall rules, wall_clearance_m = 1 px and
     # rnb_senses_walls = false, R35: every other case kept its digest; and again, their 24 long
     # cases, when they took R16's symmetric multi-flag form, encounter_pair_flags_multi = 1, in the
-    # seventh session: every other case, the short ones of these profiles included, kept its digest)
+    # seventh session: every other case, the short ones of these profiles included, kept its digest;
+    # and again, 4 LBA long cases (thesis-code small and large, thesis-cases small,
+    # rla-reference-mechanics large), when they took LBA's re-aim at a meeting,
+    # lba_aim_on_meeting = 1, R35, in the eighth session: every other case kept its digest)
     for label, profile in (("thesis-code", "thesis-code"), ("thesis-cases", "thesis-cases"),
                            ("rla-reference-mechanics", "rla-reference-now")):
         for algo in ALGOS:

@@ -11,6 +11,7 @@ states and the final Q-tables must be equal (NaN included) for every algorithm.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -142,3 +143,20 @@ def test_interpreted_and_compiled_behaviours_decide_identically(compiled, algo, 
         assert (values < 0).any() and (values > 0).any()  # hits and rewarded arrivals
     if algo == A.ALGO_SRLA:
         assert c_py[:, :, L.CMD_SHARE].sum() > 5
+
+
+def test_the_reference_lba_rules_decide_identically_interpreted_and_compiled(compiled):
+    """LBA under rla-reference's switches (one vector per landmark, straight returns, the re-aim
+    at every meeting, waiting or not: lba_aim_on_meeting), where the re-aim changes decisions."""
+    from kobot.sim.profiles import load_profile
+
+    algo = A.ALGO_NAMES.index("lba")
+    params = load_profile("rla-reference").behaviour_params(1.4, 2.8, 4)
+    events, rand = world_events(seed=7, n_steps=N_STEPS)
+    s_py, _, c_py, m_py = run(run_swarm, algo, params, 0.512, events, rand)
+    s_nb, _, c_nb, m_nb = run(compiled, algo, params, 0.512, events, rand)
+    assert np.array_equal(c_py, c_nb) and np.array_equal(m_py, m_nb)
+    assert np.array_equal(s_py, s_nb, equal_nan=True)
+    off = replace(params, lba_aim_on_meeting=0.0)
+    _, _, c_off, _ = run(run_swarm, algo, off, 0.512, events, rand)
+    assert not np.array_equal(c_py, c_off)  # the scene does exercise the re-aim
