@@ -446,10 +446,17 @@ def test_kobot_run_whose_emulator_dies_exits_3_after_the_grace_time_without_a_tr
                                         "--log", str(cycles_log)],
                                cwd=root, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                text=True)
-        with closing(SerialTransport(url)) as watch:  # wait until the robot drives
+        # wait until the robot drives; the watcher only observes, so on a loaded machine its
+        # reads get a long timeout and a missed reply is asked again (the robot is under test)
+        with closing(SerialTransport(url, timeout_s=5.0)) as watch:
             llc = LlcClient(watch)
             deadline = time.monotonic() + 60
-            while llc.read_telemetry().active_mode != llc_map.ControlMode.VELOCITY:
+            while True:
+                try:
+                    if llc.read_telemetry().active_mode == llc_map.ControlMode.VELOCITY:
+                        break
+                except BoardCommunicationError:
+                    pass
                 assert ctl.poll() is None, ctl.communicate()
                 assert time.monotonic() < deadline, "the controller never drove"
                 time.sleep(0.1)
