@@ -235,8 +235,10 @@ def test_watch_on_a_terminal_follows_every_state_and_a_robot_restarting_mid_watc
         assert "restarted" in screen, screen[-3000:]
         assert proc.poll() is None, "watch ended when a robot restarted"
         os.killpg(proc.pid, signal.SIGINT)
-        rest = _read_pty(master, 10)
-        assert proc.wait(10) == 0
+        # read until the watch closes the terminal, so it never blocks on a full pty while it
+        # exits; the bounds are guards for a loaded machine, not timing claims
+        rest = _read_pty(master, 60)
+        assert proc.wait(30) == 0
         assert "Traceback" not in screen + rest
     finally:
         if proc.poll() is None:
