@@ -38,10 +38,15 @@ from kobot.protocol.transport import InProcessTransport, SerialTransport, SMBusT
 PERIOD_S = 0.1
 
 
-def controller_on(swarm, transport, index=0, algo="beeclust", **kw):
+def controller_on(swarm, transport, index=0, algo="beeclust", clock=None, **kw):
+    """A controller on ``transport``; its cycle budget runs on the swarm's virtual clock (as in
+    ``kobot run --emulate``) unless ``clock`` is given: a real link (TCP) needs the wall clock."""
     robot = swarm.robots[index]
     ids = [lm.aruco_id for lm in swarm.config.landmark_list()]
-    c = RobotController(LlcClient(transport), RnbClient(transport), algo=algo,
+    if clock is None:
+        def clock():
+            return swarm.time_s
+    c = RobotController(LlcClient(transport, clock=clock), RnbClient(transport, clock=clock), algo=algo,
                         robot_id=robot.robot_id, params=kw.pop("params", BehaviourParams.for_robot()),
                         seed=3, camera=EmulatedCamera(robot), landmark_ids=ids, **kw)
     c.start()
@@ -91,7 +96,7 @@ def test_a_dropped_tcp_link_is_counted_reconnected_and_the_robot_drives_again():
     port = bridge.port
     transport = SerialTransport(bridge.url, timeout_s=0.2)
     try:
-        c = controller_on(swarm, transport, link_grace_s=30.0)
+        c = controller_on(swarm, transport, clock=time.monotonic, link_grace_s=30.0)
         assert all(r.ok for r in cycles(swarm, c, 1.0)[1:])
         bridge.close()  # the emulator (the robot's boards' end of the cable) goes away
         recs = cycles(swarm, c, 1.0)
@@ -158,7 +163,7 @@ def test_a_hung_link_costs_a_bounded_time_per_cycle_not_retries_times_timeouts()
     silent = _Silent()
     # start on a working link, then swap the port for one that never answers
     with TcpBridge(robot.bus) as bridge, closing(SerialTransport(bridge.url)) as transport:
-        c = controller_on(swarm, transport, link_grace_s=60.0)
+        c = controller_on(swarm, transport, clock=time.monotonic, link_grace_s=60.0)
         cycles(swarm, c, 0.3)
         transport.url = silent.url
         transport.reopen()

@@ -85,7 +85,8 @@ def test_a_robot_driving_away_is_never_read_nearer_than_it_is():
 def test_the_controller_never_meets_a_robot_that_has_left():
     swarm, leaver = departing_pair()
     transport = SMBusTransport(swarm.robots[0].bus)
-    c = RobotController(LlcClient(transport), RnbClient(transport), algo="beeclust",
+    c = RobotController(LlcClient(transport, clock=lambda: swarm.time_s),
+                        RnbClient(transport, clock=lambda: swarm.time_s), algo="beeclust",
                         robot_id=swarm.robots[0].robot_id, params=BehaviourParams.for_robot(),
                         seed=3, camera=EmulatedCamera(swarm.robots[0]),
                         landmark_ids=[lm.aruco_id for lm in swarm.config.landmark_list()])
@@ -105,7 +106,8 @@ def test_the_controller_never_meets_a_robot_that_has_left():
 def test_a_robot_heard_beyond_ranging_reach_is_far_for_the_controller_never_touching():
     swarm = EmulatedSwarm(1, emulator_world_config(), seed=2)
     transport = SMBusTransport(swarm.robots[0].bus)
-    c = RobotController(LlcClient(transport), RnbClient(transport), algo="beeclust",
+    c = RobotController(LlcClient(transport, clock=lambda: swarm.time_s),
+                        RnbClient(transport, clock=lambda: swarm.time_s), algo="beeclust",
                         robot_id=1, params=BehaviourParams.for_robot(), seed=3,
                         camera=EmulatedCamera(swarm.robots[0]), landmark_ids=list(range(6)))
     # what the board publishes for robot 7 heard in sector 2 but not ranged: class robot, range 0

@@ -43,7 +43,9 @@ def make_controller(swarm, index=0, algo="beeclust", landmark_ids=None, **kw):
     transport = SMBusTransport(robot.bus)
     params = kw.pop("params", None) or BehaviourParams.for_robot()
     ids = landmark_ids or [lm.aruco_id for lm in swarm.config.landmark_list()]
-    c = RobotController(LlcClient(transport), RnbClient(transport), algo=algo,
+    def clock():  # the cycle budget in virtual time, as kobot run --emulate has it
+        return swarm.time_s
+    c = RobotController(LlcClient(transport, clock=clock), RnbClient(transport, clock=clock), algo=algo,
                         robot_id=robot.robot_id, params=params, seed=3,
                         camera=EmulatedCamera(robot), landmark_ids=ids, **kw)
     c.start()
