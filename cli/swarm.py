@@ -21,10 +21,12 @@ import argparse
 import json
 import math
 import sys
+import threading
 import time
 from pathlib import Path
 
 from kobot.cli import argtypes
+from kobot.cli.run_common import install_stop_signals, restore_signals
 
 EXIT_USAGE = 2
 EXIT_PARTIAL = 1
@@ -68,7 +70,8 @@ def register(subparsers) -> None:
     s.set_defaults(func=run_status)
     w = sub.add_parser("watch", help="a live terminal view of every robot")
     _add_common(w)
-    w.add_argument("--refresh", type=float, default=0.5, help="seconds between redraws")
+    w.add_argument("--refresh", type=argtypes.number(float, unit="s", minimum=0.05, maximum=3600),
+                   default=0.5, help="seconds between redraws (0.05-3600)")
     w.add_argument("--once", action="store_true", help="draw one frame and exit (for scripts)")
     w.set_defaults(func=run_watch)
     for op, what in (("start", "drive the behaviour"),
@@ -353,13 +356,23 @@ def run_watch(args) -> int:
         if args.once:
             console.print(table())
             return 0
+        # Ctrl-C and SIGTERM stop the view through handlers of its own (as `kobot run` and
+        # `kobot emulate` have), not Python's KeyboardInterrupt: a process started where SIGINT
+        # is ignored (from a script, a CI job, `cmd &` in a non-interactive shell) inherits the
+        # ignore, and Python then never installs its handler
+        stop = threading.Event()
+        previous = install_stop_signals(stop)
         try:
             with Live(table(), console=console, refresh_per_second=4) as live:
-                while True:
-                    sup.receive(args.refresh)
-                    live.update(table())
-        except KeyboardInterrupt:
-            return 0
+                next_draw = time.monotonic() + args.refresh
+                while not stop.is_set():  # listen in short slices: a stop is seen within 0.25 s
+                    sup.receive(min(args.refresh, 0.25))
+                    if time.monotonic() >= next_draw:
+                        live.update(table())
+                        next_draw = time.monotonic() + args.refresh
+        finally:
+            restore_signals(previous)
+        return 0
 
 
 def run_dashboard(args) -> int:
@@ -380,11 +393,16 @@ def run_dashboard(args) -> int:
             return _fail(str(exc))
     source = LiveSource(sup, mocap=mocap, nas_period_s=args.nas_period,
                         low_battery_v=args.low_battery_v or LOW_BATTERY_V)
+    stop = threading.Event()
+    previous = install_stop_signals(stop)  # as the watch: Ctrl-C / SIGTERM, even if inherited ignored
     with sup:
         try:
-            serve(source, host=args.http_bind, port=args.http_port, nas_period_s=args.nas_period)
+            serve(source, host=args.http_bind, port=args.http_port, nas_period_s=args.nas_period,
+                  stop=stop)
         except OSError as exc:
             return _fail(f"--http-port {args.http_port}: {exc.strerror or exc}")
         except KeyboardInterrupt:
             pass
+        finally:
+            restore_signals(previous)
     return 0

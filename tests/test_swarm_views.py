@@ -194,6 +194,14 @@ def test_status_prints_one_line_per_robot_in_every_state(swarm):
     assert data["8"]["thermal"] == {"cpu_c": 61.2} and data["1"]["floor"] is None
 
 
+#: ``kobot`` started as from a script, a CI job or `cmd &` in a non-interactive shell: with SIGINT
+#: ignored, which exec keeps (and Python then installs no KeyboardInterrupt handler of its own)
+KOBOT_SIGINT_IGNORED = [sys.executable, "-c",
+                        ("import os, signal, sys; signal.signal(signal.SIGINT, signal.SIG_IGN); "
+                         "os.execv(sys.executable, [sys.executable, '-m', 'kobot.cli.main', "
+                         "*sys.argv[1:]])")]
+
+
 def _read_pty(fd, seconds, until=None) -> str:
     """What the terminal shows for up to ``seconds`` (or until ``until`` appears)."""
     chunks = []
@@ -213,15 +221,13 @@ def _read_pty(fd, seconds, until=None) -> str:
     return "".join(chunks)
 
 
-@pytest.mark.xfail(reason="open bug (seventh session): in two fresh-clone `make test` runs the watch "
-                   "did not exit within 30 s of Ctrl-C; it passes when run alone; not yet traced",
-                   strict=False)
 def test_watch_on_a_terminal_follows_every_state_and_a_robot_restarting_mid_watch(swarm):
     cfg, robots = swarm
     master, slave = pty.openpty()
     env = {**os.environ, "COLUMNS": "250", "LINES": "60", "TERM": "xterm-256color"}
-    proc = subprocess.Popen(KOBOT + ["swarm", "watch", "--config", str(cfg), "--refresh", "0.2",
-                                     "--expect", str(len(STATES)), "--wait", "10"],
+    proc = subprocess.Popen(KOBOT_SIGINT_IGNORED + ["swarm", "watch", "--config", str(cfg),
+                                                    "--refresh", "0.2", "--expect",
+                                                    str(len(STATES)), "--wait", "10"],
                             cwd=ROOT, stdin=slave, stdout=slave, stderr=slave, env=env,
                             start_new_session=True)
     os.close(slave)
@@ -237,7 +243,7 @@ def test_watch_on_a_terminal_follows_every_state_and_a_robot_restarting_mid_watc
         screen = _read_pty(master, 20, until="restarted")
         assert "restarted" in screen, screen[-3000:]
         assert proc.poll() is None, "watch ended when a robot restarted"
-        os.killpg(proc.pid, signal.SIGINT)
+        os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C stops it, even started with SIGINT ignored
         # read until the watch closes the terminal, so it never blocks on a full pty while it
         # exits; the bounds are guards for a loaded machine, not timing claims
         rest = _read_pty(master, 60)
@@ -253,7 +259,7 @@ def test_watch_on_a_terminal_follows_every_state_and_a_robot_restarting_mid_watc
 def test_the_dashboard_api_and_page_show_every_state(swarm):
     cfg, robots = swarm
     http = _free_port(socket.SOCK_STREAM)
-    proc = subprocess.Popen(KOBOT + ["swarm", "dashboard", "--config", str(cfg), "--wait", "0",
+    proc = subprocess.Popen(KOBOT_SIGINT_IGNORED + ["swarm", "dashboard", "--config", str(cfg), "--wait", "0",
                                      "--http-port", str(http)],
                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
@@ -292,6 +298,10 @@ def test_the_dashboard_api_and_page_show_every_state(swarm):
         assert columns == [k for k, _ in swarm_view.COLUMNS]
         assert "r.cells[key]" in page and "toFixed" not in page
     finally:
-        proc.terminate()
-        out = proc.communicate(timeout=10)[0]
-    assert "Traceback" not in out, out
+        proc.send_signal(signal.SIGINT)  # Ctrl-C ends it cleanly (started with SIGINT ignored)
+        try:
+            out = proc.communicate(timeout=30)[0]
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            out = proc.communicate()[0]
+    assert proc.returncode == 0 and "Traceback" not in out, out
