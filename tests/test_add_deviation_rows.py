@@ -47,3 +47,21 @@ def test_a_folder_without_results_is_refused_in_one_line(tmp_path):
                           check=False, capture_output=True, text=True)
     assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1
     assert "results.json" in proc.stderr
+
+
+def test_a_row_reworded_after_a_run_is_brought_up_to_date_only_when_asked(tmp_path):
+    d = tmp_path / "run"
+    shutil.copytree(RUN, d)
+    stored = json.loads((d / "results.json").read_text())
+    row = next(r for r in stored["deviations"] if r["id"] == "R37")
+    row["project"] = "the wording of an older rule table"
+    (d / "results.json").write_text(json.dumps(stored, indent=1) + "\n")
+    subprocess.run([sys.executable, str(SCRIPT), "--row", "R37", str(d)], check=True,
+                   capture_output=True, text=True)
+    assert "the wording of an older rule table" in (d / "report.md").read_text()  # kept
+    out = subprocess.run([sys.executable, str(SCRIPT), "--update", "--row", "R37", str(d)],
+                         capture_output=True, text=True, check=True).stdout
+    assert "updated R37" in out
+    report = (d / "report.md").read_text()
+    assert "the wording of an older rule table" not in report and "- R37 order within a step" in report
+    assert check_dir(d) == []
