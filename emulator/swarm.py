@@ -105,6 +105,11 @@ class EmulatedRobot:
         return bool(self.swarm.sense[0, self.index, W.S_ON_CUE])
 
 
+#: with ``run(realtime=True)``: the most virtual time the world makes up at full speed after it
+#: fell behind the wall clock (a few ticks of jitter); a longer lag is dropped, not made up
+REALTIME_CATCH_UP_S = 0.1
+
+
 class EmulatedSwarm:
     def __init__(self, n_robots: int, config: WorldConfig | None = None, seed: int = 0,
                  faults: FaultConfig | None = None, robot_ids: list[int] | None = None,
@@ -232,9 +237,15 @@ class EmulatedSwarm:
             if not realtime:
                 time.sleep(0)  # let bridge threads serve their clients between ticks
             if realtime:
-                ahead = (self.time_s - t0_sim) - (time.monotonic() - t0_wall)
+                now = time.monotonic()
+                ahead = (self.time_s - t0_sim) - (now - t0_wall)
                 if ahead > 0:
                     stop_event.wait(ahead)
+                elif ahead < -REALTIME_CATCH_UP_S:
+                    # fallen behind (a loaded machine, a stopped process): the world runs on
+                    # slower than the wall clock instead of bursting through the lag, which a
+                    # controller would see as time jumping ahead
+                    t0_wall = now - (self.time_s - t0_sim) - REALTIME_CATCH_UP_S
 
     # ---------------------------------------------------------------- observation
     def nas(self) -> float:
