@@ -34,7 +34,8 @@ class Reading:
 
 
 DEFAULT_READING = Reading()
-# each reading in turn (every other option at its default), then all the adversarial ones at once
-READINGS = (DEFAULT_READING, Reading(addr_clear="any"), Reading(flush_dr_on_nack=True),
-            Reading(ninth_clock="sample"), Reading(ninth_clock="end"),
-            Reading(addr_clear="any", flush_dr_on_nack=True, ninth_clock="end"))
+# every combination of the three answers (2 x 2 x 3), the default first: the images must work
+# under each, not only under each answer alone
+READINGS = tuple(Reading(addr_clear=a, flush_dr_on_nack=f, ninth_clock=n)
+                 for a in ("seen", "any") for f in (False, True)
+                 for n in ("start", "sample", "end"))
