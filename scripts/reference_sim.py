@@ -260,14 +260,8 @@ def cmd_ours(args) -> int:
 
 def _project_commit() -> str:
     """The checkout's commit (with '+changes' when the tree differs from it), for provenance."""
-    try:
-        head = subprocess.run(["git", "-C", str(REPO), "rev-parse", "--short", "HEAD"],
-                              capture_output=True, text=True, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "-C", str(REPO), "status", "--porcelain", "--untracked-files=no"],
-                               capture_output=True, text=True, check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-    return head + ("+changes" if dirty else "")
+    from kobot.sim.provenance import project_commit
+    return project_commit(REPO) or "unknown"
 
 
 def cmd_table(args) -> int:

@@ -53,6 +53,7 @@ from kobot.sim.experiment_config import check_experiment
 from kobot.sim.experiment_file import SHARING, Experiment, load_experiment, setups_for
 from kobot.sim.irshare import IRC_NAMES
 from kobot.sim.metrics import moving_average, nas_final, quarter_means, steady_state_index
+from kobot.sim.provenance import project_commit
 from kobot.sim.report import deviations_for, profile_source, render_report
 
 CSV_EVERY = 10
@@ -114,6 +115,9 @@ def run_file(path: Path, out: Path, *, workers: int = 2, dask_scheduler: str | N
                    # last: merge_dirs cuts the command at the first --series
                    + "".join(f" --series {shlex.quote(name)}" for name in (series or []))}
     data["run"]["robot_steps_per_s"] = round(data["run"]["robot_steps"] / max(wall, 1e-9), 0)
+    commit = project_commit()
+    if commit is not None:
+        data["run"]["commit"] = commit
     data["deviations"] = deviations_for(prof.name)
     summary = derive(data)
     # the data first: a figure that fails must not lose a long run

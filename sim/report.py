@@ -110,7 +110,8 @@ def _header(summary: dict) -> list[str]:
     if run:
         L += [(f"Wall time {run['wall_s']} s for {run['robot_steps']:,} robot-steps "
               f"({run['robot_steps_per_s']:,.0f} robot-steps/s, {run['workers']} workers; "
-              f"{run['machine']})."), ""]
+              f"{run['machine']})"
+              + (f"; code at commit {run['commit']}" if run.get("commit") else "") + "."), ""]
     return L
 
 
