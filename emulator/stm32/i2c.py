@@ -76,6 +76,9 @@ from kobot.emulator.stm32.system import Periph
 
 __all__ = ["DEFAULT_READING", "INJECTIONS", "READINGS", "I2c", "Reading"]
 
+_EV_BITS = SB | ADDR | ADD10 | STOPF | BTF  # the event interrupt's flags (ITEVTEN)
+_BUF_BITS = TXE | RXNE                       # ... and the buffer ones (ITBUFEN)
+
 
 class I2c(SlaveSide, MasterSide, Periph):
     poll_regs = (0x00, 0x14, 0x18)
@@ -167,8 +170,11 @@ class I2c(SlaveSide, MasterSide, Periph):
     def sr1(self, v: int) -> None:
         self._sr1 = v
         e = self._sr1_e
-        if e is not None:
-            e.base, e.epoch = v, self._c_epoch()
+        if e is not None:  # _c_epoch, inline (every flag change)
+            reg, bit = self.clock
+            e.base = v
+            e.epoch = 0 if self._hook is not None or not getattr(self.rcc, reg) >> bit & 1 \
+                else self._c_region.epoch
 
     @property
     def cr1(self) -> int:
@@ -179,7 +185,10 @@ class I2c(SlaveSide, MasterSide, Periph):
         self._cr1 = v
         e = self._cr1_e
         if e is not None:
-            e.base, e.epoch = v, self._c_epoch()
+            reg, bit = self.clock
+            e.base = v
+            e.epoch = 0 if self._hook is not None or not getattr(self.rcc, reg) >> bit & 1 \
+                else self._c_region.epoch
 
     @property
     def after_sr1_read(self):
@@ -352,13 +361,20 @@ class I2c(SlaveSide, MasterSide, Periph):
     # ---------------------------------------------------------------- interrupts
     def _irq(self) -> None:
         sr1, cr2 = self._sr1, self.cr2
-        ev_bits = sr1 & (SB | ADDR | ADD10 | STOPF | BTF)
-        buf_bits = sr1 & (TXE | RXNE)
-        ev = bool(cr2 & (1 << 9)) and (bool(ev_bits) or (bool(cr2 & (1 << 10)) and
-                                                          bool(buf_bits)))
-        er = bool(cr2 & (1 << 8)) and bool(sr1 & SR1_ERRORS)
-        self.m.irq_level(self.irq_ev, ev)
-        self.m.irq_level(self.irq_er, er)
+        m = self.m
+        # ITEVTEN (bit 9) with an event flag, or with ITBUFEN (bit 10) and a buffer flag;
+        # ITERREN (bit 8) with an error flag. A low line that is already low is left alone:
+        # irq_level(n, False) only writes the level byte (the I2C2 master polls: this is
+        # nearly every call, and the polled sensor bus calls it tens of thousands of times
+        # a second)
+        if cr2 & 0x200 and (sr1 & _EV_BITS or (cr2 & 0x400 and sr1 & _BUF_BITS)):
+            m.irq_level(self.irq_ev, True)
+        elif m.level[16 + self.irq_ev]:
+            m.irq_level(self.irq_ev, False)
+        if cr2 & 0x100 and sr1 & SR1_ERRORS:
+            m.irq_level(self.irq_er, True)
+        elif m.level[16 + self.irq_er]:
+            m.irq_level(self.irq_er, False)
 
     def _hold(self, why: str | None) -> None:
         if why == self.hold:
@@ -376,6 +392,21 @@ class I2c(SlaveSide, MasterSide, Periph):
             self._drive()
 
     # ---------------------------------------------------------------- registers
+    def read(self, off: int, size: int) -> int:
+        """Periph.read with clocked() inline (the sensor bus's driver reads all the time)."""
+        reg, bit = self.clock
+        if not getattr(self.rcc, reg) >> bit & 1:
+            return 0
+        return self.read32(off & ~3) >> (8 * (off & 3))
+
+    def write(self, off: int, size: int, value: int) -> None:
+        if size < 4:  # a byte or halfword lane: Periph's merge
+            super().write(off, size, value)
+            return
+        reg, bit = self.clock
+        if getattr(self.rcc, reg) >> bit & 1:
+            self.write32(off & ~3, value & 0xFFFFFFFF)
+
     def read32(self, off: int) -> int:
         if self._sr1_e is not None:
             self._c_sync()
@@ -394,16 +425,16 @@ class I2c(SlaveSide, MasterSide, Periph):
             if (self.mode in ("slave_rx", "master") or self.dr is not None) and \
                     (self.sr1 & RXNE or self.dr is not None):
                 self.dr = None
-                self.sr1 &= ~RXNE
-                if self._sr1_read and self.sr1 & BTF:
-                    self.sr1 &= ~BTF
+                # RXNE cleared, BTF too after an SR1 read (one publish, not three)
+                sr1 = self._sr1 & ~(RXNE | BTF if self._sr1_read else RXNE)
                 if self.rx_shift is not None and self.mode == "master":
                     self.dr, self.rx_shift = self.rx_shift, None
-                    self.sr1 |= RXNE
-                    self.sr1 &= ~BTF
+                    self.sr1 = (sr1 | RXNE) & ~BTF  # the shift register's byte moves to DR
                     self._master_rx_next()
-                elif self.mode == "master" and self.master_dev is not None:
-                    self._master_rx_next()
+                else:
+                    self.sr1 = sr1
+                    if self.mode == "master" and self.master_dev is not None:
+                        self._master_rx_next()
             self._release_check()
             self._irq()
             return v
@@ -530,9 +561,7 @@ class I2c(SlaveSide, MasterSide, Periph):
             self._irq()
             return
         self.dr = v & 0xFF
-        self.sr1 &= ~TXE
-        if self._sr1_read:
-            self.sr1 &= ~BTF
+        self.sr1 = self._sr1 & ~(TXE | BTF if self._sr1_read else TXE)
         self._sr1_read = False
         if self.mode == "master" and not self.sr1 & ADDR:
             self._master_tx()

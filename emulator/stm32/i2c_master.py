@@ -60,8 +60,8 @@ class MasterSide:
 
     def _sb(self) -> None:
         self.cr1 &= ~START
-        self.sr1 &= ~(BTF | TXE)  # cleared by hardware after a START (RM0008 26.6.6)
-        self.sr1 |= SB
+        # BTF and TXE cleared by hardware after a START (RM0008 26.6.6), SB set
+        self.sr1 = (self._sr1 & ~(BTF | TXE)) | SB
         self._irq()
 
     def _master_addr(self, byte: int) -> None:
@@ -77,10 +77,8 @@ class MasterSide:
             else:
                 self.master_dev = dev
                 self.master_reading = read
-                self.sr1 |= ADDR
+                self.sr1 = self._sr1 | (ADDR if read else ADDR | TXE)
                 self.sr2 = (self.sr2 & ~TRA) | (0 if read else TRA)
-                if not read:
-                    self.sr1 |= TXE
             self._irq()
         self._master_after(1, done)
 
@@ -89,8 +87,7 @@ class MasterSide:
         if self.master_dev is None or self.dr is None or self._ev_busy:
             return
         byte, self.dr = self.dr, None
-        self.sr1 |= TXE
-        self.sr1 &= ~BTF
+        self.sr1 = (self._sr1 | TXE) & ~BTF
         self._ev_busy = True
         dev = self.master_dev
 

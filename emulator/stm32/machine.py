@@ -291,9 +291,11 @@ class Machine(ExceptionModel, MmioBus):
         (registers, flags, interrupt lines, other events), never the core's registers, so it
         may run inside a run when its time comes (see :meth:`_in_run_events`)."""
         st = self._st
-        ev = Event(max(st.t, t), fn, in_run, st)
-        heapq.heappush(self._events, (ev.t, next(self._seq), ev))
-        st.deadline = min(st.deadline, ev.t)
+        t = max(t, st.t)
+        ev = Event(t, fn, in_run, st)
+        heapq.heappush(self._events, (t, next(self._seq), ev))
+        if t < st.deadline:  # noqa: PLR1730 (a ctypes field: written only when it moves)
+            st.deadline = t
         return ev
 
     def after_s(self, seconds: float) -> int:
@@ -324,23 +326,26 @@ class Machine(ExceptionModel, MmioBus):
         try:
             st = self._st
             heap = self._events
+            pop = heapq.heappop
             t = st.t
             while heap and heap[0][0] <= t:
                 ev = heap[0][2]
                 if not ev.cancelled:
                     if not ev.in_run:
                         return 0
-                    heapq.heappop(heap)
+                    pop(heap)
                     ev.fn()
                     if st.stop_flag and not st.c_exc:
                         return 0
                 else:
-                    heapq.heappop(heap)
-            nxt = self._next_event_t()
+                    pop(heap)
+            while heap and heap[0][2].cancelled:  # _next_event_t, inline
+                pop(heap)
             end = st.run_end
-            st.deadline = end if nxt is None or nxt > end else nxt
+            deadline = heap[0][0] if heap and heap[0][0] <= end else end
+            st.deadline = deadline
             st.deadline_stale = 0
-            return 1 if st.t < st.deadline else 0
+            return 1 if st.t < deadline else 0
         except BaseException as exc:  # noqa: BLE001 (re-raised after emu_start)
             self._hook_failed(exc)
             return 0
