@@ -295,11 +295,11 @@ class I2c(SlaveSide, MasterSide, Periph):
         self.injected.append((self.m.t, kind, mode))
         slave = mode in ("slave_rx", "slave_tx") or (mode == "idle" and self.sr2 & BUSY)
         if kind == "berr" or (kind.startswith("misplaced") and mode == "master"):
-            self.sr1 |= BERR  # master: "the lines are not released and the state of the
+            self.sr1 = self._sr1 | BERR  # master: "the lines are not released and the state of the
             self._irq()       # current transmission is not affected"
             return
         if kind == "arlo":
-            self.sr1 |= ARLO
+            self.sr1 = self._sr1 | ARLO
             if mode == "master":
                 # back to slave mode (MSL cleared), the byte in progress abandoned
                 if self._ev:
@@ -308,7 +308,7 @@ class I2c(SlaveSide, MasterSide, Periph):
                 self.master_dev = None
                 self.sr2 &= ~(MSL | TRA)
                 self.mode = "idle"
-                self.cr1 &= ~(START | STOP)
+                self.cr1 = self._cr1 & ~(START | STOP)
             elif mode == "slave_tx":
                 self.shift = None  # the slave stops driving: the master reads 1s
                 self.mode = "idle"
@@ -317,7 +317,7 @@ class I2c(SlaveSide, MasterSide, Periph):
             return
         # a misplaced START or STOP in slave mode: data discarded, lines released
         if slave:
-            self.sr1 |= BERR
+            self.sr1 = self._sr1 | BERR
             self.rx_shift = None
             if self.hold is not None:
                 self._hold(None)
@@ -413,7 +413,7 @@ class I2c(SlaveSide, MasterSide, Periph):
             if off == 0x14 or off == 0x00:
                 self._c_publish()  # after an invalidation: answered in C again from now
         if off == 0x00:
-            return self.cr1
+            return self._cr1
         if off == 0x04:
             return self.cr2
         if off == 0x08:
@@ -423,7 +423,7 @@ class I2c(SlaveSide, MasterSide, Periph):
         if off == 0x10:
             v = self.dr if self.dr is not None else 0
             if (self.mode in ("slave_rx", "master") or self.dr is not None) and \
-                    (self.sr1 & RXNE or self.dr is not None):
+                    (self._sr1 & RXNE or self.dr is not None):
                 self.dr = None
                 # RXNE cleared, BTF too after an SR1 read (one publish, not three)
                 sr1 = self._sr1 & ~(RXNE | BTF if self._sr1_read else RXNE)
@@ -441,9 +441,9 @@ class I2c(SlaveSide, MasterSide, Periph):
         if off == 0x14:
             self._sr1_read = True
             self._sr1_since_sr2 = True
-            if self.sr1 & ADDR:
+            if self._sr1 & ADDR:
                 self._addr_sr1_read = True
-            v = self.sr1
+            v = self._sr1
             hook, self.after_sr1_read = self.after_sr1_read, None
             if hook is not None:
                 hook()  # e.g. an error raised between this read and the write that clears
@@ -453,8 +453,8 @@ class I2c(SlaveSide, MasterSide, Periph):
             armed = self._addr_sr1_read if self.reading.addr_clear == "seen" else \
                 self._sr1_since_sr2
             self._sr1_since_sr2 = False
-            if armed and self.sr1 & ADDR:  # SR1 then SR2 read clears ADDR
-                self.sr1 &= ~ADDR
+            if armed and self._sr1 & ADDR:  # SR1 then SR2 read clears ADDR
+                self.sr1 = self._sr1 & ~ADDR
                 self._addr_sr1_read = False
                 self._release_check()
                 if self.mode == "master" and self.master_reading:
@@ -482,12 +482,12 @@ class I2c(SlaveSide, MasterSide, Periph):
         elif off == 0x10:
             self._write_dr(v)
         elif off == 0x14:
-            self.sr1 &= v | ~SR1_ERRORS  # error flags: rc_w0
+            self.sr1 = self._sr1 & (v | ~SR1_ERRORS)  # error flags: rc_w0
             self._irq()
         elif off == 0x1C:
-            if not self.cr1 & PE:
+            if not self._cr1 & PE:
                 self.ccr = v & 0xCFFF
-        elif off == 0x20 and not self.cr1 & PE:
+        elif off == 0x20 and not self._cr1 & PE:
             self.trise = v & 0x3F
 
     def _software_reset(self) -> None:
@@ -514,7 +514,7 @@ class I2c(SlaveSide, MasterSide, Periph):
         if v & SWRST:
             self._software_reset()
             return
-        old = self.cr1
+        old = self._cr1
         if self._stop_ev is not None and (v ^ old) & 0xBFFF:
             # RM0008 26.6.1: no CR1 write while START/STOP/PEC are pending. What the
             # silicon does then is not documented: recorded, and a START waits for the STOP
@@ -526,15 +526,15 @@ class I2c(SlaveSide, MasterSide, Periph):
         self.cr1 = v & 0xBFFF
         if not v & PE:
             # PE = 0 resets the state machine but not BUSY's filter, nor SR bits (26.6.1)
-            self.cr1 &= ~(START | STOP | ACK)
+            self.cr1 = self._cr1 & ~(START | STOP | ACK)
             self.mode = "idle" if self.mode != "master" else self.mode
             if self.hold:
                 self.hold = None
                 self._drive()
-        if self._sr1_read and self.sr1 & STOPF:
-            self.sr1 &= ~STOPF  # SR1 read then CR1 write clears STOPF
+        if self._sr1_read and self._sr1 & STOPF:
+            self.sr1 = self._sr1 & ~STOPF  # SR1 read then CR1 write clears STOPF
         self._sr1_read = False
-        if self.cr1 & PE:
+        if self._cr1 & PE:
             self._master_cr1(v, old)
         self._irq()
 
@@ -554,8 +554,8 @@ class I2c(SlaveSide, MasterSide, Periph):
             self._generate_stop()
 
     def _write_dr(self, v: int) -> None:
-        if self.sr1 & SB and self._sr1_read:  # SR1 read then DR write clears SB
-            self.sr1 &= ~SB
+        if self._sr1 & SB and self._sr1_read:  # SR1 read then DR write clears SB
+            self.sr1 = self._sr1 & ~SB
             self._sr1_read = False
             self._master_addr(v & 0xFF)
             self._irq()
@@ -563,7 +563,7 @@ class I2c(SlaveSide, MasterSide, Periph):
         self.dr = v & 0xFF
         self.sr1 = self._sr1 & ~(TXE | BTF if self._sr1_read else TXE)
         self._sr1_read = False
-        if self.mode == "master" and not self.sr1 & ADDR:
+        if self.mode == "master" and not self._sr1 & ADDR:
             self._master_tx()
         self._release_check()
         self._irq()

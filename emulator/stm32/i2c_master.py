@@ -59,7 +59,7 @@ class MasterSide:
         self._master_after(0.25, self._sb)
 
     def _sb(self) -> None:
-        self.cr1 &= ~START
+        self.cr1 = self._cr1 & ~START
         # BTF and TXE cleared by hardware after a START (RM0008 26.6.6), SB set
         self.sr1 = (self._sr1 & ~(BTF | TXE)) | SB
         self._irq()
@@ -72,7 +72,7 @@ class MasterSide:
         def done():
             ack = dev is not None and dev.i2c_address(addr7, read)
             if not ack:
-                self.sr1 |= AF
+                self.sr1 = self._sr1 | AF
                 self.master_dev = None
             else:
                 self.master_dev = dev
@@ -98,11 +98,11 @@ class MasterSide:
             if self.mode != "master":  # an injected ARLO took the bus away
                 return
             if not ack:
-                self.sr1 |= AF
+                self.sr1 = self._sr1 | AF
             elif self.dr is not None:
                 self._master_tx()
             else:
-                self.sr1 |= BTF
+                self.sr1 = self._sr1 | BTF
             self._finish_stop()
             self._irq()
         self._master_after(1, done)
@@ -122,17 +122,17 @@ class MasterSide:
         def done():
             self._ev_busy = False
             # the ACK bit goes out after the byte: decided by ACK (and POS for the next byte)
-            nack = not self.cr1 & ACK or (self.cr1 & POS and self._pos_nack)
+            nack = not self._cr1 & ACK or (self._cr1 & POS and self._pos_nack)
             b = dev.i2c_read(not nack)
             self._byte_moved()
             if self.mode != "master":  # an injected ARLO took the bus away
                 return
             if self.dr is None:
                 self.dr = b
-                self.sr1 |= RXNE
+                self.sr1 = self._sr1 | RXNE
             else:
                 self.rx_shift = b
-                self.sr1 |= BTF
+                self.sr1 = self._sr1 | BTF
             if nack:
                 self.master_dev = None  # after a NACK the slave stops driving
             self._finish_stop()
@@ -144,20 +144,20 @@ class MasterSide:
     _pos_nack = False
 
     def _finish_stop(self) -> None:
-        if self.cr1 & STOP and not self._ev_busy:
+        if self._cr1 & STOP and not self._ev_busy:
             self._generate_stop()
-        elif self.cr1 & START and not self._ev_busy and self.mode == "master" and \
+        elif self._cr1 & START and not self._ev_busy and self.mode == "master" and \
                 not (self.master_reading and self.master_dev is not None):
             self._master_after(0.25, self._sb)
 
     def _generate_stop(self) -> None:
         def done():
             self._stop_ev = None
-            self.cr1 &= ~STOP
+            self.cr1 = self._cr1 & ~STOP
             # BTF: "cleared by hardware after a start or a stop condition in transmission"
             # (26.6.6): not after a STOP that ends a reception; TXE (transmitter only) with it
             if self.sr2 & TRA:
-                self.sr1 &= ~(BTF | TXE)
+                self.sr1 = self._sr1 & ~(BTF | TXE)
             self.sr2 &= ~(MSL | BUSY | TRA)
             self.mode = "idle"
             if self.bus_devices is not None:
@@ -177,5 +177,5 @@ class MasterSide:
     _ninth_ev = None
 
     def _master_rx_begin(self) -> None:
-        self._pos_nack = bool(self.cr1 & POS)
+        self._pos_nack = bool(self._cr1 & POS)
         self._master_rx_next()
