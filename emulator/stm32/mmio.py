@@ -144,6 +144,7 @@ class MmioBus:
                    region=region, read=ctypes.cast(cbs[0], ctypes.c_void_p).value,
                    write=ctypes.cast(cbs[1], ctypes.c_void_p).value)
         self._region_c.append((r, regs))
+        self._c_region_list.append(r)
         lib = self._lib
         status = U.uclib.uc_mmio_map(self.uc._uch, base, size,
                                      ctypes.cast(lib.kobot_mmio_read, ctypes.c_void_p).value,
@@ -234,8 +235,12 @@ class MmioBus:
 
     def invalidate(self, periph=None) -> None:
         """Forget what ``periph`` (all peripherals when None) published."""
+        if periph is None:  # every run starts here (the Pi master's runs are a few us long)
+            for r in self._c_region_list:
+                r.epoch += 1
+            return
         for i, c in enumerate(self._region_c):
-            if c is not None and (periph is None or self._regions[i][2] is periph):
+            if c is not None and self._regions[i][2] is periph:
                 c[0].epoch += 1
 
     @property
