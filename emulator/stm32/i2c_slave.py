@@ -28,7 +28,7 @@ class SlaveSide:
         h = self.hold
         if h is None:
             return
-        if h == "addr" and not self.sr1 & ADDR:
+        if h == "addr" and not self._sr1 & ADDR:
             if self.mode == "slave_tx":
                 if self.dr is not None:
                     self.shift, self.dr = self.dr, None
@@ -43,14 +43,14 @@ class SlaveSide:
             self.sr1 |= TXE
             self.sr1 &= ~BTF
             self._hold(None)
-        elif h == "rx_full" and not self.sr1 & RXNE:
+        elif h == "rx_full" and not self._sr1 & RXNE:
             self.dr, self.rx_shift = self.rx_shift, None
             self.sr1 |= RXNE
             self.sr1 &= ~BTF
             self._hold(None)
 
     def enabled(self) -> bool:
-        return bool(self.cr1 & PE) and self.clocked()
+        return bool(self._cr1 & PE) and self.clocked()
 
     def bus_start(self) -> None:
         self._flush_ninth()
@@ -69,7 +69,7 @@ class SlaveSide:
         own2 = (self.oar2 >> 1) & 0x7F if self.oar2 & 1 else None
         if addr7 != own and addr7 != own2:
             return False
-        if not self.cr1 & ACK:
+        if not self._cr1 & ACK:
             return False
         # a receiver byte left in the shift register when a repeated start comes is lost
         self.mode = "slave_tx" if read else "slave_rx"
@@ -79,7 +79,7 @@ class SlaveSide:
             self.sr1 |= ADDR
             if read and self.dr is None:
                 self.sr1 |= TXE
-            if not self.cr1 & NOSTRETCH:
+            if not self._cr1 & NOSTRETCH:
                 self._hold("addr")
             self._irq()
         self._at_ninth(addr_flags)
@@ -100,7 +100,7 @@ class SlaveSide:
         if self.reading.ninth_clock != "start":
             # the byte is acknowledged, its flags rise later in the ninth clock (and a DR still
             # full then stretches SCL after the acknowledge, not before it)
-            ack = bool(self.cr1 & ACK)
+            ack = bool(self._cr1 & ACK)
             self._at_ninth(lambda: self._rx_byte(byte))
             return ack
         return self._rx_byte(byte)
@@ -108,22 +108,22 @@ class SlaveSide:
     def _rx_byte(self, byte: int) -> bool:
         if self.mode != "slave_rx":
             return False
-        if not self.sr1 & RXNE:  # the byte moves to DR whatever DR held (a stale TX byte)
+        if not self._sr1 & RXNE:  # the byte moves to DR whatever DR held (a stale TX byte)
             self.dr = byte
             self.sr1 |= RXNE
             self._irq()
-            return bool(self.cr1 & ACK)
+            return bool(self._cr1 & ACK)
         # DR still full: BTF, SCL held low (before the acknowledge with ninth_clock "start")
         # until DR is read
         self.rx_shift = byte
         self.sr1 |= BTF
-        if self.cr1 & NOSTRETCH:
+        if self._cr1 & NOSTRETCH:
             self.sr1 |= OVR
             self.rx_shift = None
         else:
             self._hold("rx_full")
         self._irq()
-        return bool(self.cr1 & ACK)
+        return bool(self._cr1 & ACK)
 
     def bus_read(self) -> int:
         """The master clocks out the byte in the shift register."""
@@ -160,7 +160,7 @@ class SlaveSide:
             self.sr1 |= TXE
         else:
             self.sr1 |= BTF
-            if not self.cr1 & NOSTRETCH:
+            if not self._cr1 & NOSTRETCH:
                 self._hold("tx_empty")
         self._irq()
 
@@ -173,7 +173,7 @@ class SlaveSide:
             # transmission" (26.6.6); in reception it stays until SR1 then DR is accessed
         self.sr1 &= ~TXE  # TXE: "cleared ... by hardware after a start or a stop condition"
         self.sr2 &= ~(BUSY | TRA)
-        if self.mode == "slave_rx" or (self.mode == "idle" and self.sr1 & ADDR):
+        if self.mode == "slave_rx" or (self.mode == "idle" and self._sr1 & ADDR):
             self.sr1 |= STOPF
         if self.mode != "master":
             self.mode = "idle"
