@@ -149,10 +149,17 @@ class Dma(Periph):
         return True
 
     def _irq(self) -> None:
-        for k in range(7):
-            ie = (self.ch[k]["ccr"] >> 1) & 7  # TCIE, HTIE, TEIE
-            flags = (self.isr >> (4 * k + 1)) & 7
-            self.m.irq_level(11 + k, bool(ie & flags))
+        m, isr = self.m, self.isr
+        level = m.level
+        for k, c in enumerate(self.ch):
+            ie = (c["ccr"] >> 1) & 7  # TCIE, HTIE, TEIE
+            flags = (isr >> (4 * k + 1)) & 7
+            # a low line that is already low is left alone (irq_level(n, False) only writes
+            # the level byte): the ADC's DMA batches come every 2 ms
+            if ie & flags:
+                m.irq_level(11 + k, True)
+            elif level[27 + k]:
+                m.irq_level(11 + k, False)
 
 
 class Adc(Periph):
@@ -204,6 +211,20 @@ class Adc(Periph):
 
     def seed(self, seed: int) -> None:
         self._np_rng = np.random.Generator(np.random.PCG64(seed))
+        self._z = np.zeros(0)  # standard normals drawn ahead (_noise)
+        self._z_pos = 0
+
+    def _noise(self, n: int):
+        """``n`` draws of N(0, noise_counts): the generator's next standard normals, drawn
+        ahead in blocks, times noise_counts. The same values as ``normal(0.0, noise_counts,
+        n)`` call by call (numpy's normal is loc + scale times the next standard normal, one
+        after the other whatever the batches), without a generator call per batch."""
+        z, pos = self._z, self._z_pos
+        if pos + n > len(z):
+            z = self._z = np.concatenate((z[pos:], self._np_rng.standard_normal(max(n, 4096))))
+            pos = 0
+        self._z_pos = pos + n
+        return z[pos:pos + n] * self.noise_counts
 
     def _convert(self, ch: int) -> int:
         v = self.analog_counts[ch] if ch < len(self.analog_counts) else 0.0
@@ -221,13 +242,12 @@ class Adc(Periph):
             self.rstcal_done_t = None
         if not self.running or self.next_eoc > t:
             return
-        seq, seq_arr, conv = self._sequence_timing()
+        seq, seq_arr, conv, lap = self._sequence_timing()
         pos, nxt = self.seq_pos, self.next_eoc
         n_seq = len(seq)
         if self.cr2 & 2:  # continuous
             # conversions end at nxt, then conv[pos + 1], conv[pos + 2], ... later (cyclic):
             # count those that ended by t in closed form (whole laps, then the partial one)
-            lap = sum(conv)
             full, rem = divmod(t - nxt, lap)
             part = acc = 0
             step = conv[(pos + 1) % n_seq]
@@ -263,9 +283,17 @@ class Adc(Periph):
         if len(due):
             ideal = self._ideal[seq_arr[due]]
             if self.noise_counts:
-                ideal = ideal + self._np_rng.normal(0.0, self.noise_counts, len(due))
-            # rounded and clipped to the 12-bit range (np.clip's value, without its wrapper)
-            values = np.minimum(np.maximum(np.rint(ideal), 0.0), 4095.0).astype(np.uint16)
+                # the noise plus the ideal code (the same sum as ideal + noise), in place
+                v = self._noise(len(due))
+                v += ideal
+            else:
+                v = ideal
+            # rounded and clipped to the 12-bit range (np.clip's value, without its wrapper),
+            # in place: these are a new array already
+            np.rint(v, out=v)
+            np.maximum(v, 0.0, out=v)
+            np.minimum(v, 4095.0, out=v)
+            values = v.astype(np.uint16)
             self.dr = values[-1]
             self.sr |= 0x2  # EOC
             if dma is not None and dma.request_many(0, values):
@@ -286,13 +314,14 @@ class Adc(Periph):
     _tile_n = 0
 
     def _sequence_timing(self):
-        """The regular sequence, as a list and an array, and each conversion's duration (tq),
-        recomputed only when a register they depend on changes."""
+        """The regular sequence, as a list and an array, each conversion's duration (tq) and
+        their sum (one lap), recomputed only when a register they depend on changes."""
         key = (self.sqr[0], self.sqr[1], self.sqr[2], self.cr1 & (1 << 8), self.smpr1,
                self.smpr2, self.rcc.cfgr)
         if key != self._timing_key:
             seq = self._sequence()
-            self._timing = (seq, np.array(seq, dtype=np.intp), [self._conv_tq(ch) for ch in seq])
+            conv = [self._conv_tq(ch) for ch in seq]
+            self._timing = (seq, np.array(seq, dtype=np.intp), conv, sum(conv))
             self._timing_key = key
         return self._timing
 
