@@ -30,3 +30,25 @@ def test_idr_reads_every_pins_level_in_any_configuration():
                     checked += 1
                 port.crl, port.crh, port.odr = saved
     assert checked == 2 * 8 * 4 * 25
+
+
+def test_idr_follows_what_is_wired_to_the_pins_after_a_read():
+    """IDR reads the pins as they are wired at the read: a plant input connected, removed or
+    moved to another pin after the last read shows in the next one, as do its level changes
+    (the port plans its IDR once per configuration, and the wiring is part of it)."""
+    from kobot.emulator.stm32.boards import ElfLlcBoard
+    from kobot.emulator.stm32.gpio import Input
+    b = ElfLlcBoard(build_image("llc"), seed=0)
+    port = b.chip.gpio["C"]
+    port.crl = port.crh = 0x44444444  # floating inputs: with nothing outside they read 0
+    assert port.idr() == 0
+    sensor = Input(1)
+    port.inputs[13] = sensor
+    assert port.idr() == 1 << 13
+    sensor.set(0)
+    assert port.idr() == 0
+    del port.inputs[13]
+    port.inputs[2] = Input(1)  # as many inputs as before, on another pin
+    assert port.idr() == 1 << 2
+    port.crl = 0x44444044  # PC2 analog: the Schmitt trigger is off
+    assert port.idr() == 0

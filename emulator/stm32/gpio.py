@@ -57,14 +57,55 @@ IN_ANALOG, IN_FLOATING, IN_PULL = 0, 1, 2
 OUT_PP, OUT_OD, AF_PP, AF_OD = 0, 1, 2, 3
 
 
+class PinMap(dict):
+    """pin -> source, counting the changes of which pins it holds (``version``): the port's
+    IDR plan (:meth:`GpioPort.idr`) is made again after one."""
+
+    version = 0
+
+    def __setitem__(self, pin, value) -> None:
+        if pin not in self:
+            self.version += 1
+        super().__setitem__(pin, value)
+
+    def __delitem__(self, pin) -> None:
+        self.version += 1
+        super().__delitem__(pin)
+
+    def pop(self, *args):
+        self.version += 1
+        return super().pop(*args)
+
+    def popitem(self):
+        self.version += 1
+        return super().popitem()
+
+    def clear(self) -> None:
+        self.version += 1
+        super().clear()
+
+    def setdefault(self, pin, default=None):
+        if pin not in self:
+            self.version += 1
+        return super().setdefault(pin, default)
+
+    def update(self, *args, **kw) -> None:
+        self.version += 1
+        super().update(*args, **kw)
+
+    def __ior__(self, other):
+        self.update(other)
+        return self
+
+
 class GpioPort(Periph):
     def __init__(self, m, rcc, name: str, enable_bit: int) -> None:
         super().__init__(m, rcc)
         self.name = name
         self.clock = ("apb2enr", enable_bit)
-        self.lines: dict[int, Line] = {}     # pin -> open-drain wire
-        self.inputs: dict[int, Input] = {}   # pin -> plant-driven level
-        self.af: dict[int, object] = {}      # pin -> peripheral with af_level(pin_id)
+        self.lines: dict[int, Line] = PinMap()     # pin -> open-drain wire
+        self.inputs: dict[int, Input] = PinMap()   # pin -> plant-driven level
+        self.af: dict[int, object] = PinMap()      # pin -> peripheral with af_level(pin_id)
         self.listeners: list = []            # called after a change of ODR or configuration
         self.reset("power_on")
 
@@ -125,44 +166,71 @@ class GpioPort(Periph):
         return 1 if mode else 0  # an open-drain output released with nothing outside: floats
 
     def idr(self) -> int:
-        """IDR: :meth:`level` of the 16 pins, inlined (the images read it every millisecond)."""
-        lines, inputs, af, odr, name = self.lines, self.inputs, self.af, self.odr, self.name
-        crl, crh = self.crl, self.crh
-        v = 0
-        for p in range(16):
-            bit = 1 << p
-            line = lines.get(p)
-            if line is not None:
-                if line.level:
-                    v |= bit
-                continue
-            f = ((crl if p < 8 else crh) >> (4 * (p & 7))) & 0xF
-            mode, cnf = f & 3, f >> 2
-            if mode:  # an output: what the chip drives (_own_drive)
-                if cnf in (AF_PP, AF_OD):
-                    src = af.get(p)
-                    own = src.af_level(name, p) if src is not None else 0
-                else:
-                    own = odr >> p & 1
-                if cnf in (OUT_OD, AF_OD):
+        """IDR: :meth:`level` of the 16 pins (the images read it every millisecond), from a plan
+        of the pins made once per configuration (CRL/CRH and which pins have a line, an input
+        or an alternate-function source): the levels themselves are read every time."""
+        lines, inputs = self.lines, self.inputs
+        key = (self.crl, self.crh, lines.version, inputs.version, self.af.version)
+        plan = self._idr_plan if key == self._idr_key else self._make_idr_plan(key)
+        odr_mask, line_pins, in_pins, od_in_pins, af_pins = plan
+        odr = self.odr
+        v = odr & odr_mask
+        for p in line_pins:
+            if lines[p].level:
+                v |= 1 << p
+        for p in in_pins:
+            if inputs[p].value:
+                v |= 1 << p
+        for p in od_in_pins:  # an open-drain output released: what is outside
+            if odr >> p & 1 and inputs[p].value:
+                v |= 1 << p
+        if af_pins:
+            af, name = self.af, self.name
+            for p, od in af_pins:
+                src = af.get(p)
+                own = src.af_level(name, p) if src is not None else 0
+                if od:
                     if own == 0:
                         continue
+                    inp = inputs.get(p)
+                    if inp is None or inp.value:
+                        v |= 1 << p
                 elif own:
-                    v |= bit
-                    continue
-                else:
-                    continue
-            elif cnf == IN_ANALOG:
-                continue
-            inp = inputs.get(p)
-            if inp is not None:
-                if inp.value:
-                    v |= bit
-            elif mode == 0 and cnf == IN_PULL:
-                v |= odr & bit
-            elif mode:
-                v |= bit
+                    v |= 1 << p
         return v
+
+    _idr_key = None
+    _idr_plan = None
+
+    def _make_idr_plan(self, key):
+        """(ODR mask, line pins, input pins, open-drain output pins with an input, AF pins and
+        whether each is open-drain): :meth:`level`'s cases, sorted once."""
+        lines, inputs = self.lines, self.inputs
+        odr_mask = 0
+        line_pins, in_pins, od_in_pins, af_pins = [], [], [], []
+        for p in range(16):
+            if p in lines:
+                line_pins.append(p)
+                continue
+            mode, cnf = self.config(p)
+            if mode:  # an output: what the chip drives (_own_drive)
+                if cnf in (AF_PP, AF_OD):
+                    af_pins.append((p, cnf == AF_OD))
+                elif cnf == OUT_PP:
+                    odr_mask |= 1 << p
+                elif p in inputs:  # OUT_OD: low, or released to what is outside
+                    od_in_pins.append(p)
+                else:
+                    odr_mask |= 1 << p  # released with nothing outside: floats high
+            elif cnf == IN_ANALOG:
+                continue  # the Schmitt trigger is off: 0
+            elif p in inputs:
+                in_pins.append(p)
+            elif cnf == IN_PULL:
+                odr_mask |= 1 << p  # pull-up when ODR = 1, pull-down when 0
+        plan = (odr_mask, tuple(line_pins), tuple(in_pins), tuple(od_in_pins), tuple(af_pins))
+        self._idr_key, self._idr_plan = key, plan
+        return plan
 
     # ---------------------------------------------------------------- registers
     def read32(self, off: int) -> int:
