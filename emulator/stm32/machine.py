@@ -151,7 +151,8 @@ class Machine(ExceptionModel, MmioBus):
         self._region_rd: list = []
         self._region_wr: list = []
         self._region_c: list = []
-        self._c_region_list: list = []  # the C regions of _region_c (invalidate)
+        self._c_region_list: list = []  # the C regions with published entries (invalidate)
+        self._c_regions_of: dict[int, list] = {}  # id(periph) -> its C regions (invalidate)
         self._region_of: dict[int, int] = {}
         self._region_cbs: list = []
         self._published = False

@@ -49,6 +49,7 @@ class MmioBus:
             return
         c_regs = dict(getattr(periph, "c_regs", None) or ())
         self._map_c(base, size, region, rd, wr, getattr(periph, "publishes", False) or bool(c_regs))
+        self._c_regions_of.setdefault(id(periph), []).append(self._region_c[region][0])
         if c_regs:
             r, regs = self._region_c[region]
             entries = {}
@@ -77,7 +78,7 @@ class MmioBus:
             # a value published as a function of time (a counter, a flag that cannot change
             # before a known time) is not a poll: the C path answers the next reads of it
             # without a spin check, and so must this one
-            if off in polls and self.spin_compression and not (publishes and self._published):
+            if off in polls and st.spin_enabled and not (publishes and self._published):
                 if st.poll_epoch != self._poll_ep:  # C forgot the polls (a spin it made)
                     polls_d.clear()
                     self._poll_ep = st.poll_epoch
@@ -144,7 +145,8 @@ class MmioBus:
                    region=region, read=ctypes.cast(cbs[0], ctypes.c_void_p).value,
                    write=ctypes.cast(cbs[1], ctypes.c_void_p).value)
         self._region_c.append((r, regs))
-        self._c_region_list.append(r)
+        if r.n_regs:  # a region without entries never answers in C: its epoch is unused
+            self._c_region_list.append(r)
         lib = self._lib
         status = U.uclib.uc_mmio_map(self.uc._uch, base, size,
                                      ctypes.cast(lib.kobot_mmio_read, ctypes.c_void_p).value,
@@ -239,9 +241,8 @@ class MmioBus:
             for r in self._c_region_list:
                 r.epoch += 1
             return
-        for i, c in enumerate(self._region_c):
-            if c is not None and self._regions[i][2] is periph:
-                c[0].epoch += 1
+        for r in self._c_regions_of.get(id(periph), ()):  # the plant's edges come here
+            r.epoch += 1
 
     @property
     def mmio_fast_reads(self) -> int:
