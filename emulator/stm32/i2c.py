@@ -82,16 +82,18 @@ _BUF_BITS = TXE | RXNE                       # ... and the buffer ones (ITBUFEN)
 
 class I2c(SlaveSide, MasterSide, Periph):
     poll_regs = (0x00, 0x14, 0x18)
-    #: I2C2, the RnB's sensor bus, whose master driver polls SR1 (and CR1 for a STOP) tens of
-    #: thousands of times a second: the C trampoline answers them from the model's current
-    #: values (``attach_c_regs``), with the spin bookkeeping in C as well (fast_block_hook.c)
+    #: SR1 and CR1, answered by the C trampoline from the model's current values
+    #: (``attach_c_regs``), with the spin bookkeeping in C as well (fast_block_hook.c), on both
+    #: peripherals: I2C2, the RnB's sensor bus, whose master driver polls SR1 (and CR1 for a
+    #: STOP) tens of thousands of times a second, and I2C1, the Pi's slave, whose SR1 the LLC's
+    #: 1 ms idle poll and both images' interrupt handlers read
     C_REGS = ((0x00, REG_POLL), (0x14, REG_POLL | REG_HITS))
 
     def __init__(self, m, rcc, n: int, clock, port, scl: int, sda: int, irq_ev: int,
                  irq_er: int) -> None:
         super().__init__(m, rcc)
         self.n = n
-        self.c_regs = self.C_REGS if n == 2 else None
+        self.c_regs = self.C_REGS
         self.clock = clock
         self.port = port
         self.scl_pin, self.sda_pin = scl, sda
