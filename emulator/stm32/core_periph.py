@@ -82,16 +82,18 @@ class Scs:
                                         in_run=True)
 
     def _st_wrap(self) -> None:
+        m = self.m
+        t = m._st.t  # the wrap's time (m.t, without the property: every millisecond)
         self.st_event = None
         self.st_val_anchor = 0
-        self.st_t0 = self.m.t
+        self.st_t0 = t
         self.st_countflag = 1
         if self.st_ctrl & 2:
-            self.m.set_pending(EXC_SYSTICK)
+            m.set_pending(EXC_SYSTICK)
         if self.st_load:
             # next wrap: reload at the next count, then LOAD counts down to 0
-            self.st_event = self.m.schedule(self.m.t + (self.st_load + 1) * self._st_tq_per_count(),
-                                            self._st_wrap, in_run=True)
+            self.st_event = m.schedule(t + (self.st_load + 1) * self._st_tq_per_count(),
+                                       self._st_wrap, in_run=True)
             self._wrap_anchor_pending = True
 
     def rebase_clock(self) -> None:

@@ -268,7 +268,7 @@ class Machine(ExceptionModel, MmioBus):
         """A register write may have changed what is pending: stop at the next block and look.
         (Stopping inside a memory access would make Unicorn restart the instruction, and
         repeat its side effect.)"""
-        self._stop_flag = True
+        self._st.stop_flag = 1  # _stop_flag, without the property (every pended interrupt)
 
     def mem_read(self, addr: int, n: int) -> bytes:
         # the C API directly (the binding's wrapper copies twice): every exception return
@@ -293,7 +293,9 @@ class Machine(ExceptionModel, MmioBus):
         (registers, flags, interrupt lines, other events), never the core's registers, so it
         may run inside a run when its time comes (see :meth:`_in_run_events`)."""
         st = self._st
-        t = max(t, st.t)
+        now = st.t
+        if t < now:  # noqa: PLR1730 (max(), without the builtin call: every event)
+            t = now
         ev = Event(t, fn, in_run, st)
         heapq.heappush(self._events, (t, next(self._seq), ev))
         if t < st.deadline:  # noqa: PLR1730 (a ctypes field: written only when it moves)

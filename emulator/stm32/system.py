@@ -41,13 +41,15 @@ class Periph:
         return bool(getattr(self.rcc, reg) >> bit & 1)
 
     def read(self, off: int, size: int) -> int:
-        if not self.clocked():
-            return 0
+        clock, rcc = self.clock, self.rcc
+        if clock is not None and rcc is not None and not getattr(rcc, clock[0]) >> clock[1] & 1:
+            return 0  # clocked(), inline: every register access
         v = self.read32(off & ~3)
         return v >> (8 * (off & 3))
 
     def write(self, off: int, size: int, value: int) -> None:
-        if not self.clocked():
+        clock, rcc = self.clock, self.rcc
+        if clock is not None and rcc is not None and not getattr(rcc, clock[0]) >> clock[1] & 1:
             return
         if size < 4:  # a byte or halfword write lands in its lane (the APB bridge replicates)
             shift = 8 * (off & 3)
