@@ -446,8 +446,9 @@ class I2c(SlaveSide, MasterSide, Periph):
             if self._sr1 & ADDR:
                 self._addr_sr1_read = True
             v = self._sr1
-            hook, self.after_sr1_read = self.after_sr1_read, None
-            if hook is not None:
+            hook = self._hook
+            if hook is not None:  # (none: nothing to reset, SR1/CR1 were published above)
+                self.after_sr1_read = None
                 hook()  # e.g. an error raised between this read and the write that clears
             return v
         if off == 0x18:
