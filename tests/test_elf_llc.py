@@ -182,6 +182,22 @@ def test_floor_sensors_read_the_intensity_through_adc_and_dma(llc):
     assert llc.chip.dma1.transfers > 1000  # the ring really was filled by DMA1 channel 1
 
 
+def test_floor_adc_noise_is_the_seeds_normal_draws_batch_after_batch(llc_image):
+    """The floor sensors' ADC noise (drawn ahead in blocks) is, value for value, what numpy's
+    normal(0, sigma, n) gives call after call from the board's seed: across the ends of the
+    blocks and through a noise burst that changes sigma, so a seed gives the same floor
+    readings as it always did."""
+    import numpy as np
+
+    from kobot.emulator.stm32.boards import ElfLlcBoard
+    board = ElfLlcBoard(llc_image, seed=7)
+    adc = board.chip.adc1
+    reference = np.random.Generator(np.random.PCG64(7))
+    for n, sigma in ((95, 8.0), (96, 8.0), (4000, 8.0), (11, 160.0), (300, 160.0), (95, 8.0)):
+        adc.noise_counts = sigma
+        assert np.array_equal(adc._noise(n), reference.normal(0.0, sigma, n))
+
+
 def _run_llc(image, seed, fast_hook):
     from kobot.emulator.stm32.boards import ElfLlcBoard
     from kobot.protocol.client import LlcClient
