@@ -10,6 +10,7 @@ hardware models around the cores (faults, the legacy sensor).
 from __future__ import annotations
 
 import ctypes
+import functools
 import struct
 
 from kobot.emulator.native import NativeBoards, unchecked
@@ -40,6 +41,9 @@ class EmulatedBoard:
         self._size = self._lib.kb_map_size(self.BOARD)
         self._buf = ctypes.create_string_buffer(max(256, self._size))
         self.answering = True  # False: the board does not ACK (fault "stops answering")
+        # transfer() below as one C-level call (no Python frame): the virtual bus calls it for
+        # every transaction
+        self.transfer = functools.partial(self._transfer, self._h_ptr, self.index, self.BOARD)
 
     # ---------------------------------------------------------------- slave interface
     def start_write(self):
@@ -72,7 +76,7 @@ class EmulatedBoard:
         ``write``, then (``n_read`` > 0) a repeated START and ``n_read`` bytes read into the
         buffer ``read_into``, STOP; the events of start_write .. stop, for the virtual bus's fast
         path (buffers: ctypes arrays or pointers, e.g. smbus2 i2c_msg.buf, or None for no read;
-        counts: ints)."""
+        counts: ints). Each board's own ``transfer`` attribute is this, bound in C."""
         self._transfer(self._h_ptr, self.index, self.BOARD, write, n_write, read_into, n_read)
 
     def device_write(self, offset, data):

@@ -176,24 +176,48 @@ class EmulatedSwarm:
         self.v_right = np.zeros((1, n_robots))
         self.time_s = 0.0
         self.ticks = 0
+        self._prepare_ticks(engine == "numba")
         self._sense_world(self.params, self.world, self.noise, self.sense)
+
+    def _prepare_ticks(self, compiled: bool) -> None:
+        """What every tick uses, made once: the array views it passes (the arrays are never
+        replaced; each view is an allocation per tick otherwise), the peripherals it ticks, and
+        (``compiled``) the tick's compiled functions loaded now for these arrays, with the
+        collector paused (kobot.world.jit.load_for), rather than at the first tick."""
+        self._world0, self._sense0 = self.world[0], self.sense[0]
+        self._v_rows = (self.v_left[0], self.v_right[0])
+        self._moved_tracks = (None if self.boards is None else
+                              (self.boards.moved_m[0::2], self.boards.moved_m[1::2]))
+        self._ticking = [p for r in self.robots for p in (r.battery, r.gripper)]
+        if compiled:
+            from kobot.world.jit import load_for
+
+            load_for(self._inputs, self.params, self._world0, self._sense0, self._travel,
+                     self._floors, self._rnb_range, self._rnb_class, self._rnb_other)
+            load_for(self._step_and_sense, self.params, self.world, self.v_left, self.v_right,
+                     TICK_S, self.noise, self.sense)
 
     # ---------------------------------------------------------------- stepping
     def step(self) -> None:
         """One 20 ms control tick of the whole swarm."""
         with self.lock:
-            self._inputs(self.params, self.world[0], self.sense[0], self._travel, self._floors,
+            self._inputs(self.params, self._world0, self._sense0, self._travel, self._floors,
                          self._rnb_range, self._rnb_class, self._rnb_other)
-            moved = self.boards.step() if self.boards is not None else self._step_elf()
-            np.divide(moved[0::2], TICK_S, out=self.v_left[0])  # into place: no temporaries
-            np.divide(moved[1::2], TICK_S, out=self.v_right[0])
+            v_left, v_right = self._v_rows
+            if self.boards is not None:
+                self.boards.step()  # into boards.moved_m, whose two tracks' views these are
+                moved_left, moved_right = self._moved_tracks
+            else:
+                moved = self._step_elf()
+                moved_left, moved_right = moved[0::2], moved[1::2]
+            np.divide(moved_left, TICK_S, out=v_left)  # into place: no temporaries
+            np.divide(moved_right, TICK_S, out=v_right)
             if self._noisy:
                 self.noise = self.rng.random((1, self.n, W.NZ_SIZE))
             self._step_and_sense(self.params, self.world, self.v_left, self.v_right, TICK_S,
                                  self.noise, self.sense)
-            for r in self.robots:
-                r.battery.tick(TICK_MS)
-                r.gripper.tick(TICK_MS)
+            for p in self._ticking:  # each robot's battery monitor and gripper driver
+                p.tick(TICK_MS)
             self.injector.tick(TICK_S)
             self.time_s += TICK_S
             self.ticks += 1

@@ -223,7 +223,8 @@ class VirtualBus:
             for msg in i2c_msgs[:-1]:
                 if msg.flags & I2C_M_RD:
                     raise _read_not_last()
-            if len(i2c_msgs) == 1 and self._one_transfer(i2c_msgs[0], None, faults):
+            if len(i2c_msgs) == 1 and not i2c_msgs[0].flags & I2C_M_RD \
+                    and self._one_transfer(i2c_msgs[0], None, faults):
                 return
         with self._lock:
             addr = slave = None
@@ -257,17 +258,21 @@ class VirtualBus:
     def _one_transfer(self, w, r, faults: BusFaults) -> bool:
         """[write ``w``] or [write ``w``, read ``r``] to one slave that takes a whole transaction
         in one call (``transfer``): the same events, fault draws and order as the general path;
-        False when the messages are anything else (the general path then runs)."""
-        if w.flags & I2C_M_RD:
-            return False
+        False when the messages are anything else (the general path then runs). ``w`` is a
+        write (the caller checked its flags)."""
         address = w.addr
         if r is not None and (r.addr != address or not r.flags & I2C_M_RD):
             return False
-        transfer = getattr(self.devices.get(address), "transfer", None)
+        slave = self.devices.get(address)
+        transfer = getattr(slave, "transfer", None)
         if transfer is None:
             return False
         with self._lock:
-            self._slave(address)
+            # _slave's checks, called only when one of them can refuse or draw (a closed bus, a
+            # board that stopped answering, NAK or delay faults): a healthy bus draws nothing
+            if self._closed or getattr(slave, "answering", True) is False or faults.nak_rate > 0 \
+                    or faults.delay_rate > 0 or self.devices.get(address) is not slave:
+                self._slave(address)
             self.transactions += 1
             n = w.len
             if n > 1 and faults.drop_write_rate > 0 and faults.roll(

@@ -155,12 +155,15 @@ class BlockCodec:
 
     @classmethod
     def from_bytes(cls, data: bytes | bytearray, check_crc: bool = True):
-        data = bytes(data)
+        if type(data) is not bytes:
+            data = bytes(data)
         if len(data) != cls.SIZE:
             raise ValueError(f"{cls.NAME}: expected {cls.SIZE} bytes, got {len(data)}")
-        if cls.HAS_CRC and check_crc and \
-                block_crc(cls.ADDRESS, cls.OFFSET, data[:-2]) != int.from_bytes(data[-2:], "big"):
-            check_block(cls, data)  # raises CrcError, saying what was expected
+        # The block check over the whole block, its own check included, is 0 exactly when the
+        # check matches (a CRC without final xor, stored most significant byte first): one pass,
+        # no slicing the body off; check_block says what was expected.
+        if cls.HAS_CRC and check_crc and block_crc(cls.ADDRESS, cls.OFFSET, data):
+            check_block(cls, data)  # raises CrcError
         codec = cls.__dict__.get("_CODEC") or cls._codec()
         return codec[0](cls.FORMAT.unpack(data))
 

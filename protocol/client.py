@@ -117,13 +117,24 @@ class BoardClient:
         self.clock = clock
         self.deadline: float | None = None
         self._read_ops: dict[type, object] = {}  # block class -> one read attempt (read_block)
+        self._limit_of: object = None  # the transport whose limit_next_operation is in _limit
+        self._limit = None
 
     def set_deadline(self, deadline: float | None) -> None:
         """No attempt starts after ``deadline`` (of ``clock``); None: no limit."""
         self.deadline = deadline
 
+    def _transport_limit(self):
+        """The transport's ``limit_next_operation`` (None: it has none), looked up once per
+        transport: most have none, and a failed attribute look-up per operation is not free."""
+        transport = self.transport
+        if transport is not self._limit_of:
+            self._limit_of = transport
+            self._limit = getattr(transport, "limit_next_operation", None)
+        return self._limit
+
     def _limit_to_deadline(self) -> None:
-        limit = getattr(self.transport, "limit_next_operation", None)
+        limit = self._transport_limit()
         if limit is not None and self.deadline is not None:
             limit(max(self.deadline - self.clock(), 0.0))
 
@@ -140,7 +151,7 @@ class BoardClient:
                 raise BoardCommunicationError(
                     f"{self.name}: {_what(what)} not started: the cycle's time budget is spent (a "
                     "slow or hung link)", "timeout")
-            limit = getattr(self.transport, "limit_next_operation", None)
+            limit = self._transport_limit()
             if limit is not None:
                 limit(max(deadline - self.clock(), 0.0))
         try:  # the first attempt, as every operation on a healthy bus: nothing else to do
@@ -155,7 +166,7 @@ class BoardClient:
         last: Exception | None = None
         cause = "io"
         attempts = 0
-        limit = getattr(self.transport, "limit_next_operation", None)
+        limit = self._transport_limit()
         for attempt in range(self.retries + 1):
             if attempt:
                 if self.deadline is not None and self.clock() >= self.deadline:

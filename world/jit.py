@@ -16,6 +16,8 @@ code into the cache under the hash of the new file, and every later run would lo
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import hashlib
 import importlib
 import inspect
@@ -220,3 +222,28 @@ def _announce_when_compiled(dispatcher, where: Path) -> None:
 
     event.register("numba:compile", _FirstCompile())
     _LISTENING = True
+
+
+@contextlib.contextmanager
+def collector_paused():
+    """Python's cyclic garbage collector off for the block (as it was after): numba's first
+    load of compiled code in a process builds its typing and target registries, ~10^5 objects,
+    and the collector, triggered over and over while they are made, was about a third of that
+    load's time (0.1 s of a `kobot run --emulate` start)."""
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
+
+
+def load_for(dispatcher, *args) -> None:
+    """Have ``dispatcher`` (numba's) ready for arguments of these types now, loaded from its
+    disk cache (or compiled), with the collector paused: what its first call with them would
+    do, without running it."""
+    import numba
+
+    with collector_paused():
+        dispatcher.compile(tuple(numba.typeof(a) for a in args))

@@ -100,6 +100,39 @@ def _help(text):
     return text.replace("%", "%%")  # argparse formats help strings with %
 
 
+_DOCS: dict | None = None
+
+
+def _field_doc(name):
+    """A field's comment (field_docs), read once and only when help is shown."""
+    global _DOCS
+    if _DOCS is None:
+        _DOCS = field_docs()
+    return _DOCS.get(name, "")
+
+
+class _FieldOption(argparse.Action):
+    """A behaviour option (stores its value, as argparse's default action): its help begins with
+    its field's comment, read from params.py's source only when help is shown. Reading and
+    parsing that source at every start was the costliest part of building `kobot run`'s parser."""
+
+    def __init__(self, option_strings, dest, **kw):
+        self.field = dest.removeprefix("bp_")
+        super().__init__(option_strings, dest, **kw)
+
+    @property
+    def help(self):
+        doc = _field_doc(self.field)
+        return _help((doc + "; " if doc else "") + (self._help_rest or ""))
+
+    @help.setter
+    def help(self, value):
+        self._help_rest = value
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        setattr(namespace, self.dest, values)
+
+
 def add_arguments(parser, defaults=None, whose="", action_set_per_arena=False):
     """Add one --option per BehaviourParams field (e.g. --w-max-s 90) to an argparse parser.
 
@@ -113,14 +146,13 @@ def add_arguments(parser, defaults=None, whose="", action_set_per_arena=False):
         title = f"behaviour parameters, with {whose} defaults (SI units; see controller/behaviours/README.md)"
     group = parser.add_argument_group(title)
     defaults = defaults if defaults is not None else BehaviourParams()
-    docs = field_docs()
     for f in fields(BehaviourParams):
         option = "--" + f.name.replace("_", "-")
         unit = field_unit(f.name)
         default = getattr(defaults, f.name)
-        doc = docs.get(f.name, "")
-        doc = (doc + "; ") if doc else ""
         metavar = unit.upper() if unit else "X"
+        # each help text is the field's comment (added when help is shown: _FieldOption) and this
+        kw = {"action": _FieldOption, "dest": "bp_" + f.name, "default": None}
         if f.name in ("action_lengths_m", "action_angles_rad"):
             if not action_set_per_arena:
                 shown = format_value(default, unit)
@@ -130,25 +162,20 @@ def add_arguments(parser, defaults=None, whose="", action_set_per_arena=False):
             else:
                 shown = (f"{SIM_ANGLES_DEG[0]:g}..{SIM_ANGLES_DEG[-1]:g}° in "
                          f"{SIM_ANGLES_DEG[1] - SIM_ANGLES_DEG[0]:g}° steps")
-            group.add_argument(option, dest="bp_" + f.name, type=_float_list, default=None,
-                               metavar=f"{metavar},...",
-                               help=_help(f"{doc}comma-separated {unit} (default {shown})"))
+            group.add_argument(option, type=_float_list, metavar=f"{metavar},...",
+                               help=f"comma-separated {unit} (default {shown})", **kw)
         elif f.name in CHOICES:
-            group.add_argument(option, dest="bp_" + f.name, choices=CHOICES[f.name], default=None,
-                               help=_help(f"{doc}default {default}"))
+            group.add_argument(option, choices=CHOICES[f.name], help=f"default {default}", **kw)
         elif f.name == "n_landmarks":
-            group.add_argument(option, dest="bp_" + f.name, type=int, default=None, metavar="N",
-                               help=_help(f"{doc}default {default}"))
+            group.add_argument(option, type=int, metavar="N", help=f"default {default}", **kw)
         elif f.name == "wait_const" and default is None:
-            group.add_argument(option, dest="bp_" + f.name, type=float, default=None,
-                               metavar=metavar,
-                               help=_help(f"{doc}default {format_value(LAB_WAIT_CONST)} with "
-                                          f"--wait-formula quadratic, "
-                                          f"{format_value(LINEAR_WAIT_CONST)} with linear"))
+            group.add_argument(option, type=float, metavar=metavar,
+                               help=(f"default {format_value(LAB_WAIT_CONST)} with "
+                                     f"--wait-formula quadratic, "
+                                     f"{format_value(LINEAR_WAIT_CONST)} with linear"), **kw)
         else:
-            group.add_argument(option, dest="bp_" + f.name, type=float, default=None,
-                               metavar=metavar,
-                               help=_help(f"{doc}default {format_value(default, unit)}"))
+            group.add_argument(option, type=float, metavar=metavar,
+                               help=f"default {format_value(default, unit)}", **kw)
 
 
 def from_args(namespace, base):
