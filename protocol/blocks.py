@@ -114,7 +114,7 @@ class BlockCodec:
         if codec is not None:
             return codec
         ns = {"cls": cls, "NAME": cls.NAME, "_tuple": tuple, "_len": len, "_int": int,
-              "_ValueError": ValueError}
+              "_float": float, "_floor": math.floor, "_INF": math.inf, "_ValueError": ValueError}
         args, enc = [], ["def encode(block):", "    out = []", "    append = out.append"]
         for k, (attr, i0, n, scale, f) in enumerate(cls._plan()):
             ns[f"S{k}"], ns[f"F{k}"] = scale, f
@@ -124,24 +124,35 @@ class BlockCodec:
                 args.append(f"r[{i0}:{i0 + n}]")
             else:
                 args.append("(" + "".join(f"r[{i0 + j}] * S{k}, " for j in range(n)) + ")")
-            fast = f.kind == "int" and not f.converts
-            cond = ["type(v) is _int"]
+            # the commonest values inline, each as FieldSpec.to_raw computes it; anything else
+            # (another type, out of range, not finite) goes to to_raw, which gives the error
             if f.min is not None:
                 ns[f"LO{k}"] = f.min
-                cond.append(f"v >= LO{k}")
             if f.max is not None:
                 ns[f"HI{k}"] = f.max
-                cond.append(f"v <= HI{k}")
-            one = (f"append(v if {' and '.join(cond)} else F{k}.to_raw(v, NAME))" if fast
-                   else f"append(F{k}.to_raw(v, NAME))")
+
+            def in_range(x, k=k, f=f):
+                return "".join([f" and {x} >= LO{k}" if f.min is not None else "",
+                                f" and {x} <= HI{k}" if f.max is not None else ""])
+            if f.kind == "int" and not f.converts:  # an integer
+                one = [f"append(v if type(v) is _int{in_range('v')} else F{k}.to_raw(v, NAME))"]
+            elif f.kind == "int":  # a float in SI units, scaled to a whole count (rounded)
+                checked = f.min is not None or f.max is not None
+                one = [(f"if type(v) is _float and -_INF < (x := v / S{k}) < _INF"
+                        + (in_range("(raw := _floor(x + 0.5))") if checked else "") + ":"),
+                       "    append(raw)" if checked else "    append(_floor(x + 0.5))",
+                       "else:", f"    append(F{k}.to_raw(v, NAME))"]
+            else:  # an f32 on the wire
+                one = [(f"append(v if type(v) is _float and -_INF < v < _INF{in_range('v')} "
+                        f"else F{k}.to_raw(v, NAME))")]
             if n == 1:
-                enc += [f"    v = block.{attr}", f"    {one}"]
+                enc += [f"    v = block.{attr}"] + [f"    {line}" for line in one]
             else:
                 enc += [f"    values = _tuple(block.{attr})",
                         f"    if _len(values) != {n}:",
                         (f"        raise _ValueError(f\"{{NAME}}.{attr}: expected {n} values, got "
                         f"{{_len(values)}}\")"),
-                        "    for v in values:", f"        {one}"]
+                        "    for v in values:"] + [f"        {line}" for line in one]
         enc.append("    return out")
         attrs = [row[0] for row in cls._plan()]
         if [f.name for f in dataclasses.fields(cls)] != attrs:  # not in wire order: by name

@@ -1,6 +1,7 @@
 """Every block of both boards round-trips through pack/unpack, SI conversion included."""
 
 import math
+import re
 
 import pytest
 from hypothesis import given, settings
@@ -126,3 +127,36 @@ def test_a_read_block_holds_the_wire_values_times_their_scale():
     assert tel.range_m == pytest.approx(tuple(0.001 * v for v in raw[5:13]))
     assert tel.sector_class == tuple(raw[13:21])
     assert tel.nearest_robot_id == raw[-2]
+
+
+def test_every_register_is_encoded_as_its_field_spec_converts_it():
+    """The block encoders' inline paths (plain floats scaled and rounded, f32 values, in-range
+    integers) give every register the raw value FieldSpec.to_raw gives, and anything else the same
+    error: for every field of every block, whole, fractional, huge, rounding-edge and non-finite
+    values."""
+    import random
+
+    from kobot.protocol.blocks import BlockCodec
+
+    rng = random.Random(25)
+    edge = [math.inf, -math.inf, math.nan, 0.0, -0.0, 0.0005, -0.0005, 0.0015, 1.5, 2.5, True]
+    for cls in [v for m in (llc_map, rnb_map) for v in vars(m).values()
+                if isinstance(v, type) and issubclass(v, BlockCodec) and "OFFSET" in v.__dict__]:
+        for f in cls.FIELDS:
+            for _ in range(300):
+                pick = rng.random()
+                value = (rng.uniform(-2, 2) * 10 ** rng.randint(-4, 6) if pick < 0.4 else
+                         rng.randint(-70000, 70000) if pick < 0.6 else
+                         rng.choice(edge) if pick < 0.7 else
+                         float(rng.randint(-2000, 2000)) * f.scale)
+                block = cls(**{f.attr: value if f.count == 1 else (value,) * f.count})
+                values = [getattr(block, g.attr) for g in cls.FIELDS]
+                try:
+                    want = [g.to_raw(x, cls.NAME) for g, v in zip(cls.FIELDS, values)
+                            for x in ((v,) if g.count == 1 else v)]
+                except ValueError as exc:
+                    with pytest.raises(ValueError, match=re.escape(str(exc))):
+                        block.to_raw()
+                else:
+                    got = block.to_raw()
+                    assert got == want and list(map(type, got)) == list(map(type, want)), (f, value)
