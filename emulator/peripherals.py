@@ -26,6 +26,13 @@ def _clamp(value: int, low: int, high: int) -> int:
     return max(low, min(high, value))
 
 
+def _nothing_to_time(tick):
+    """Marks a peripheral's ``tick`` that does nothing (``tick.idle``): the swarm's 20 ms tick
+    leaves it out rather than call it for every robot at every tick."""
+    tick.idle = True
+    return tick
+
+
 class EmulatedINA219:
     """TI INA219 seen from the bus: six 16-bit registers, MSB first, one pointer, no auto-increment.
 
@@ -74,6 +81,7 @@ class EmulatedINA219:
             shift = 0 if lo_byte else 8
             self._regs[reg] = (self._regs[reg] & ~(0xFF << shift)) | (byte << shift)
 
+    @_nothing_to_time
     def tick(self, ms: float) -> None:
         """Nothing to time: conversions are instantaneous in this model."""
 
@@ -248,6 +256,7 @@ class EmulatedPCA9685:
     def device_write(self, offset: int, data: bytes) -> None:
         self._regs[offset:offset + len(data)] = bytes(data)
 
+    @_nothing_to_time
     def tick(self, ms: float) -> None:
         """Nothing to time: the oscillator start-up is instantaneous in this model."""
 

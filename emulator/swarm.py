@@ -188,7 +188,8 @@ class EmulatedSwarm:
         self._v_rows = (self.v_left[0], self.v_right[0])
         self._moved_tracks = (None if self.boards is None else
                               (self.boards.moved_m[0::2], self.boards.moved_m[1::2]))
-        self._ticking = [p for r in self.robots for p in (r.battery, r.gripper)]
+        self._ticking = [p for r in self.robots for p in (r.battery, r.gripper)
+                         if not getattr(p.tick, "idle", False)]  # those with something to time
         if compiled:
             from kobot.world.jit import load_for
 
@@ -216,7 +217,7 @@ class EmulatedSwarm:
                 self.noise = self.rng.random((1, self.n, W.NZ_SIZE))
             self._step_and_sense(self.params, self.world, self.v_left, self.v_right, TICK_S,
                                  self.noise, self.sense)
-            for p in self._ticking:  # each robot's battery monitor and gripper driver
+            for p in self._ticking:  # each robot's battery monitor and gripper driver that times
                 p.tick(TICK_MS)
             self.injector.tick(TICK_S)
             self.time_s += TICK_S
