@@ -298,9 +298,10 @@ class RobotController(BoardHealth, LearningKeeper):
         if self._save_pending and t_s >= self._next_save_retry_s:
             self.save()
         self._cycle_t_s = t_s
-        deadline = self.llc.clock() + self.cycle_budget_s
-        for client in (self.llc, self.rnb):
-            client.set_deadline(deadline)
+        llc, rnb = self.llc, self.rnb
+        # both boards' clients stop starting attempts past the cycle's budget (set_deadline's
+        # assignment, made here directly: twice per cycle per client)
+        llc.deadline = rnb.deadline = llc.clock() + self.cycle_budget_s
         try:
             return self._cycle(t_s, dt_s)
         except BoardIdentityError as exc:
@@ -308,8 +309,7 @@ class RobotController(BoardHealth, LearningKeeper):
         except BoardCommunicationError as exc:
             return self._failed_cycle(t_s, exc.cause if exc.cause in FAILURE_CAUSES else "io", exc)
         finally:
-            for client in (self.llc, self.rnb):
-                client.set_deadline(None)
+            llc.deadline = rnb.deadline = None
 
     def _cycle(self, t_s: float, dt_s: float) -> CycleRecord:
         if self._link_down_since_s is not None:
