@@ -238,6 +238,7 @@ class RobotController(BoardHealth, LearningKeeper):
         self.q = params.new_q_table() if uses_q_table(self.code) else np.full((1, 1), np.nan)
         self.obs = np.zeros(OBS_SIZE)
         self._rnb_seen: tuple | None = None  # the RnB rows last written into obs (_fill_rnb)
+        self._rnb_classes: list = []  # ... and the classes they were written with
         self.cmd = np.zeros(CMD_SIZE)
         self.stats = LoopStats()
         self._last_counts: tuple[int, int] | None = None
@@ -423,23 +424,32 @@ class RobotController(BoardHealth, LearningKeeper):
         self._last_counts = counts
 
     def _fill_rnb(self, tel) -> None:
-        # the eight sectors' three rows, each one slice of the observation (written only here,
-        # so when the board reports what it reported last cycle, as it mostly does with nothing
-        # in view, the slices already hold it)
-        seen = (tel.sector_class, tel.range_m, tel.robot_id_seen)
-        if seen == self._rnb_seen:
-            return
-        self._rnb_seen = seen
-        classes = [_RNB_CLASS.get(int(c), RNB_CLASS_NONE) for c in tel.sector_class]
+        # the eight sectors' three rows, each one slice of the observation written only here,
+        # and only when what it is made of changed (the classes row from the sector classes, the
+        # ranges and IDs rows from the classes and their own registers): the board mostly
+        # reports what it reported last cycle, nothing in view, or the same robots at new ranges
+        sector_class, range_m, ids = tel.sector_class, tel.range_m, tel.robot_id_seen
+        last = self._rnb_seen
         obs = self.obs
-        obs[OBS_RNB_CLASS:OBS_RNB_CLASS + N_RNB_SECTORS] = classes
-        # a robot heard beyond ranging reach has no range (register 0): far, never touching
-        obs[OBS_RNB_RANGE_M:OBS_RNB_RANGE_M + N_RNB_SECTORS] = [
-            rnb_range_m(r) if cls != RNB_CLASS_NONE else math.inf
-            for r, cls in zip(tel.range_m, classes)]
-        obs[OBS_RNB_ID:OBS_RNB_ID + N_RNB_SECTORS] = [
-            rid if cls == RNB_CLASS_ROBOT and rid != _RNB_NO_ID else NO_ROBOT
-            for rid, cls in zip(map(int, tel.robot_id_seen), classes)]
+        if last is not None and sector_class == last[0]:
+            if range_m == last[1] and ids == last[2]:
+                return
+            classes, new_classes = self._rnb_classes, False
+        else:
+            classes = self._rnb_classes = [_RNB_CLASS.get(int(c), RNB_CLASS_NONE)
+                                           for c in sector_class]
+            obs[OBS_RNB_CLASS:OBS_RNB_CLASS + N_RNB_SECTORS] = classes
+            new_classes = True
+        self._rnb_seen = (sector_class, range_m, ids)
+        if new_classes or range_m != last[1]:
+            # a robot heard beyond ranging reach has no range (register 0): far, never touching
+            obs[OBS_RNB_RANGE_M:OBS_RNB_RANGE_M + N_RNB_SECTORS] = [
+                rnb_range_m(r) if cls != RNB_CLASS_NONE else math.inf
+                for r, cls in zip(range_m, classes)]
+        if new_classes or ids != last[2]:
+            obs[OBS_RNB_ID:OBS_RNB_ID + N_RNB_SECTORS] = [
+                rid if cls == RNB_CLASS_ROBOT and rid != _RNB_NO_ID else NO_ROBOT
+                for rid, cls in zip(map(int, ids), classes)]
 
     def _fill_landmark(self, sighting: Sighting | None) -> None:
         obs = self.obs
