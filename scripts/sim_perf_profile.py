@@ -10,6 +10,7 @@ records with CLOCK_MONOTONIC, the same clock the measured run reads).
     python scripts/sim_perf_profile.py                 # 8 trials x 100 000 s of the bench scene
     python scripts/sim_perf_profile.py --trials 4 --top 30
     python scripts/sim_perf_profile.py --profile thesis-code --arena 5 10 --cue 0.7 --robots 20
+    python scripts/sim_perf_profile.py --hot 25      # also the 25 hottest instructions, disassembled
 
 Needs `perf` (software clock sampling is enough: no hardware counters are used) and `objdump`.
 Reads numba's private cache layout, so a numba upgrade may need this script updated. Noisy on
@@ -105,6 +106,37 @@ def functions(obj: Path) -> list[tuple[int, int, str, str]]:
     return sorted(out)
 
 
+def hottest(obj: Path, funcs, script: str, info: dict, base: int, top: int) -> list[str]:
+    """The `top` compiled instructions with the most samples of the measured run, each with its
+    function, its share of the samples and its disassembly (objdump), for reading the hot spots
+    inside a function that numba inlined into one body."""
+    per_ip: collections.Counter = collections.Counter()
+    total = 0
+    end = max(off + size for off, size, _, _ in funcs)
+    for line in script.splitlines():
+        parts = line.split()
+        if len(parts) < 2 or not info["t0"] <= float(parts[0].rstrip(":")) <= info["t1"]:
+            continue
+        total += 1
+        off = int(parts[1], 16) - base
+        if 0 <= off < end:
+            per_ip[off] += 1
+    dis = subprocess.run(["objdump", "-d", "--no-show-raw-insn", str(obj)], capture_output=True,
+                         text=True, check=True).stdout
+    text = {}
+    for line in dis.splitlines():
+        m = re.match(r"\s*([0-9a-f]+):\s+(.*)", line)
+        if m:
+            # a jump's target without its (mangled, very long) symbol name
+            text[int(m.group(1), 16)] = re.sub(r"\s*<[^>]*>", "", m.group(2)).strip()
+    out = [(f"hottest instructions (of {total} samples; a sample lands on the instruction after "
+            "the one that waited):")]
+    for off, c in per_ip.most_common(top):
+        name = next((n for o, s, n, _ in funcs if o <= off < o + s), "?")
+        out.append(f"{100 * c / max(total, 1):5.2f} %  {off:#8x}  {name:45s} {text.get(off, '?')}")
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--trials", type=int, default=8)
@@ -115,6 +147,8 @@ def main(argv=None) -> int:
     ap.add_argument("--cue", type=float, default=0.7, help="cue radius, m (with --profile)")
     ap.add_argument("--robots", type=int, default=20, help="with --profile")
     ap.add_argument("--algo", default="srla", help="with --profile")
+    ap.add_argument("--hot", type=int, default=0, metavar="N",
+                    help="also print the N compiled instructions with the most samples (disassembled)")
     ap.add_argument("--child", type=Path, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.child:
@@ -145,6 +179,7 @@ def main(argv=None) -> int:
         base = info["entry"] - next(off for off, _, _, sym in funcs if sym == info["symbol"])
         script = subprocess.run(["perf", "script", "-i", str(data), "-F", "time,ip,sym,dso"],
                                 capture_output=True, text=True, check=True).stdout
+        hot_lines = hottest(obj, funcs, script, info, base, args.hot) if args.hot else []
     end = max(off + size for off, size, _, _ in funcs)
     counts: collections.Counter = collections.Counter()
     total = 0
@@ -170,6 +205,8 @@ def main(argv=None) -> int:
           f"load {os.getloadavg()[0]:.1f}")
     for name, c in counts.most_common(args.top):
         print(f"{100 * c / total:5.1f} %  {c / total * ns:5.1f} ns  {name}")
+    for line in hot_lines:
+        print(line)
     return 0
 
 

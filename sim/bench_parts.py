@@ -15,6 +15,20 @@ those snapshots:
   + tracks_from_unicycle for every robot of the recorded step, on copies of its behaviour state;
 - ``rest``: run_steps minus the world step and the behaviour (the SRLA exchange, NAS, the loop).
 
+Each recorded trial-step is replayed ``reps`` times in a row, so its arrays are in the cache as
+they are in the loop (which runs one trial's steps one after another). Sweeping all the recorded
+trial-steps once per repetition (as before) read every stage's input from a 2.5 MB working set
+(24 snapshots x 8 trials) while the loop works on one trial's 15 kB: the stages came out slower
+than inside the loop, so their sum exceeded the whole loop and the derived parts went negative
+(``observe_ns`` -5.5, ``rest_ns`` -21.9 in session 7). A part that still comes out below zero is
+smaller than the noise of the two figures it is the difference of. The other way round, a
+step replayed reps times in a row lets the branch predictor learn its branches, so the parts
+may come out a little below their cost in the loop and ``rest`` a little above.
+
+``run_steps`` replays recorded uniforms (no drawing), so numpy's fill of the behaviour's
+uniforms (about 10 ns per robot-step in the profile) is in neither it nor the parts; for the
+share of each compiled function in a real run, use ``scripts/sim_perf_profile.py``.
+
 Figures are the minimum over ``repeats`` (the least disturbed run on a shared machine).
 """
 
@@ -47,13 +61,17 @@ def _copy2(dst, src):
 
 
 # ---- the stages (compiled below); s: snapshot index, each robot-step on fresh copies --------------
-@hot_jitable
-def _stage_world(level, params, worlds, senses, vls, vrs, noises, scratch_w, scratch_s, reps, dt_s):
+# One compiled function for the world's stages and one for the behaviour's, the stage (level) an
+# argument: every stage then runs the same machine code (its later stages branched over, a
+# branch taken the same way for a whole call), and compiling --parts costs one inlined copy of
+# the behaviour, not one per stage (numba's frontend time grows faster than the code it inlines).
+def stage_world(level, params, worlds, senses, vls, vrs, noises, scratch_w, scratch_s, reps,
+                dt_s):
     n_snap = worlds.shape[0]
     sent = 0
-    for _ in range(reps):
-        for s in range(n_snap):
-            for t in range(worlds.shape[1]):
+    for s in range(n_snap):
+        for t in range(worlds.shape[1]):
+            for _ in range(reps):
                 wt = scratch_w
                 st = scratch_s
                 _copy2(wt, worlds[s, t])
@@ -69,14 +87,13 @@ def _stage_world(level, params, worlds, senses, vls, vrs, noises, scratch_w, scr
     return sent
 
 
-@hot_jitable
-def _stage_behaviour(level, algo, params, bparams, worlds, senses, states, qs, rands,
+def stage_behaviour(level, algo, params, bparams, worlds, senses, states, qs, rands,
                     scratch_state, cmd, reps, t_s, dt_s):
     n_snap = worlds.shape[0]
     acc = 0.0
-    for _ in range(reps):
-        for s in range(n_snap):
-            for t in range(worlds.shape[1]):
+    for s in range(n_snap):
+        for t in range(worlds.shape[1]):
+            for _ in range(reps):
                 wt = worlds[s, t]
                 st = senses[s, t]
                 for i in range(wt.shape[1]):
@@ -94,51 +111,6 @@ def _stage_behaviour(level, algo, params, bparams, worlds, senses, states, qs, r
                                                         cmd[CMD_OMEGA_RAD_S])
                         acc += vl + vr
     return acc
-
-
-# one compiled function per stage, the stage a constant the compiler folds
-def stage_world_0(params, worlds, senses, vls, vrs, noises, scratch_w, scratch_s, reps, dt_s):
-    return _stage_world(0, params, worlds, senses, vls, vrs, noises, scratch_w, scratch_s, reps, dt_s)
-
-
-def stage_world_1(params, worlds, senses, vls, vrs, noises, scratch_w, scratch_s, reps, dt_s):
-    return _stage_world(1, params, worlds, senses, vls, vrs, noises, scratch_w, scratch_s, reps, dt_s)
-
-
-def stage_world_2(params, worlds, senses, vls, vrs, noises, scratch_w, scratch_s, reps, dt_s):
-    return _stage_world(2, params, worlds, senses, vls, vrs, noises, scratch_w, scratch_s, reps, dt_s)
-
-
-def stage_world_3(params, worlds, senses, vls, vrs, noises, scratch_w, scratch_s, reps, dt_s):
-    return _stage_world(3, params, worlds, senses, vls, vrs, noises, scratch_w, scratch_s, reps, dt_s)
-
-
-def stage_world_4(params, worlds, senses, vls, vrs, noises, scratch_w, scratch_s, reps, dt_s):
-    return _stage_world(4, params, worlds, senses, vls, vrs, noises, scratch_w, scratch_s, reps, dt_s)
-
-
-def stage_behaviour_0(algo, params, bparams, worlds, senses, states, qs, rands, scratch_state,
-                      cmd, reps, t_s, dt_s):
-    return _stage_behaviour(0, algo, params, bparams, worlds, senses, states, qs, rands,
-                            scratch_state, cmd, reps, t_s, dt_s)
-
-
-def stage_behaviour_1(algo, params, bparams, worlds, senses, states, qs, rands, scratch_state,
-                      cmd, reps, t_s, dt_s):
-    return _stage_behaviour(1, algo, params, bparams, worlds, senses, states, qs, rands,
-                            scratch_state, cmd, reps, t_s, dt_s)
-
-
-def stage_behaviour_2(algo, params, bparams, worlds, senses, states, qs, rands, scratch_state,
-                      cmd, reps, t_s, dt_s):
-    return _stage_behaviour(2, algo, params, bparams, worlds, senses, states, qs, rands,
-                            scratch_state, cmd, reps, t_s, dt_s)
-
-
-def stage_behaviour_3(algo, params, bparams, worlds, senses, states, qs, rands, scratch_state,
-                      cmd, reps, t_s, dt_s):
-    return _stage_behaviour(3, algo, params, bparams, worlds, senses, states, qs, rands,
-                            scratch_state, cmd, reps, t_s, dt_s)
 
 
 _COMPILED = {}
@@ -265,22 +237,21 @@ def measure(trials: int = 8, every_steps: int = 4096, n_snapshots: int = 24,
     per = len(snaps) * trials * n * reps
     s_state = np.empty(states.shape[-1])
     cmd = np.zeros(E.CMD_SIZE)
-    world_fns = [_compiled(f) for f in (stage_world_0, stage_world_1, stage_world_2,
-                                        stage_world_3, stage_world_4)]
-    beh_fns = [_compiled(f) for f in (stage_behaviour_0, stage_behaviour_1, stage_behaviour_2,
-                                      stage_behaviour_3)]
-    calls = ([lambda f=f: f(wparams, worlds, senses, vls, vrs, noises, sw, ss, reps, dt_s)
-              for f in world_fns]
-             + [lambda f=f: f(code, wparams, bparams, worlds, senses, states, qs, rands,
-                              s_state, cmd, reps, t_s, dt_s) for f in beh_fns])
+    world_fn = _compiled(stage_world)
+    beh_fn = _compiled(stage_behaviour)
+    n_world, n_beh = 5, 4  # the stages: world 0..4, behaviour 0..3 (see the module's docstring)
+    calls = ([lambda k=k: world_fn(k, wparams, worlds, senses, vls, vrs, noises, sw, ss, reps, dt_s)
+              for k in range(n_world)]
+             + [lambda k=k: beh_fn(k, code, wparams, bparams, worlds, senses, states, qs, rands,
+                                   s_state, cmd, reps, t_s, dt_s) for k in range(n_beh)])
     # every stage once per round, round after round: a change in the machine's load falls on
     # all of them alike, and the minimum over the rounds is each one's least disturbed run
     best = [float("inf")] * len(calls)
     for _ in range(repeats):
         for k, call in enumerate(calls):
             best[k] = min(best[k], _best(call, 1))
-    world_ns = [b / per * 1e9 for b in best[:len(world_fns)]]
-    beh_ns = [b / per * 1e9 for b in best[len(world_fns):]]
+    world_ns = [b / per * 1e9 for b in best[:n_world]]
+    beh_ns = [b / per * 1e9 for b in best[n_world:]]
     parts = {
         "run_steps": whole_ns,
         "world_step": world_ns[4] - world_ns[0],
