@@ -87,9 +87,10 @@ def _batch(out: Path, duration_s: float | None, workers: int) -> None:
 
 # The CPU time numba took here to compile, from an empty cache, the emulated world (the tick and
 # the boards' inputs: 21.6 s with the process's start, load 6) and the batch simulator
-# (`warm_up()`: 126 s at load 6, 135 s at load 10; seventh session, docs/performance.md); on a
-# loaded machine the wait is longer; later runs load them at once
-COMPILE_ABOUT_S = {"emulator": 20, "sim": 120}
+# (`warm_up()`: 75 s at load 11, where it took 178 s before the algorithms' steps became calls
+# of their own; eighth session, docs/performance.md); on a loaded machine the wait is longer;
+# later runs load them at once
+COMPILE_ABOUT_S = {"emulator": 20, "sim": 75}
 
 
 def _compile_notice(what: str) -> None:
@@ -133,7 +134,7 @@ def compile_sim_if_cold() -> None:
 
 def _start_sim_compile() -> subprocess.Popen:
     """A second process that compiles the batch simulator when its cache is cold, while parts 1
-    and 2 run here (they use one core; the compile, ~120 s of CPU, takes the other): part 3 then
+    and 2 run here (they use one core; the compile, ~75 s of CPU, takes the other): part 3 then
     loads it. Even the look at the cache (importing the simulator) happens there, off the
     critical path; with a warm cache the process just ends."""
     return subprocess.Popen([sys.executable, "-c",

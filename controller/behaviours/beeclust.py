@@ -9,7 +9,7 @@ BehaviourParams (params.py).
 
 from __future__ import annotations
 
-from kobot.controller.jit import hot_jitable
+from kobot.controller.jit import jitable
 
 from .algorithm_entry import Algorithm
 from .encounter import social_active
@@ -23,7 +23,7 @@ ALGORITHM = Algorithm(
     line_style=":", colour="tab:green", thesis_rank=2)
 
 
-@hot_jitable
+@jitable
 def step(state, q, params, obs, rand, cmd):
     """One control step of BEECLUST; q is unused (pass a dummy (1, 1) array)."""
     cue = begin_step(params, obs, cmd)

@@ -3,8 +3,10 @@
 Each algorithm is one module (beeclust.py, lba.py, rla.py, srla.py) with its registry entry and
 its `step`: the shared skeleton (skeleton.py: begin, the social situation and turn, the end)
 around its own rules. One function for all four lets the simulator run any algorithm from one
-compiled loop; every step is inlined, so the common path stays a few calls (each array passed
-to a call costs two atomic reference-count updates in compiled code).
+compiled loop. The dispatch is inlined into it; each algorithm's `step` is one call (compiled
+once on its own; the helpers inside it are inlined into it): the four steps inlined into the
+simulator's one loop made numba's compile of that loop (which a first `make demo` waits for)
+more than twice as long, for a few per cent of the loop's speed (docs/performance.md).
 """
 
 from __future__ import annotations

@@ -37,7 +37,7 @@ from __future__ import annotations
 
 import math
 
-from kobot.controller.jit import hot_jitable, jitable
+from kobot.controller.jit import jitable
 
 from .algorithm_entry import Algorithm
 from .avoidance import front_obstacle_m
@@ -320,7 +320,7 @@ def lba_report_aim(state, obs, cmd):
     cmd[CMD_AIMED] = state[STATE_LBA_AIMED]
 
 
-@hot_jitable
+@jitable
 def step(state, q, params, obs, rand, cmd):
     """One control step of LBA; q is unused (pass a dummy (1, 1) array)."""
     cue = begin_step(params, obs, cmd)

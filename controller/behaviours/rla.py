@@ -152,7 +152,7 @@ def learning_free_step(state, q, params, obs, rand, cmd):
         )
 
 
-@hot_jitable
+@jitable
 def step(state, q, params, obs, rand, cmd):
     """One control step of RLA; q is the robot's Q-table (n_landmarks + 1, n_actions)."""
     cue = begin_step(params, obs, cmd)

@@ -57,7 +57,7 @@ def share_command(params, obs, cmd, social, mode, sector):
         cmd[CMD_PARTNER_ID] = obs[OBS_RNB_ID + sector]
 
 
-@hot_jitable
+@jitable
 def step(state, q, params, obs, rand, cmd):
     """One control step of SRLA; q is the robot's Q-table (n_landmarks + 1, n_actions)."""
     cue = begin_step(params, obs, cmd)
