@@ -300,9 +300,10 @@ class RobotController(BoardHealth, LearningKeeper):
             self.save()
         self._cycle_t_s = t_s
         llc, rnb = self.llc, self.rnb
-        # both boards' clients stop starting attempts past the cycle's budget (set_deadline's
-        # assignment, made here directly: twice per cycle per client)
-        llc.deadline = rnb.deadline = llc.clock() + self.cycle_budget_s
+        # both boards' clients stop starting attempts past the cycle's budget
+        deadline = llc.clock() + self.cycle_budget_s
+        llc.set_deadline(deadline)
+        rnb.set_deadline(deadline)
         try:
             return self._cycle(t_s, dt_s)
         except BoardIdentityError as exc:
@@ -310,7 +311,8 @@ class RobotController(BoardHealth, LearningKeeper):
         except BoardCommunicationError as exc:
             return self._failed_cycle(t_s, exc.cause if exc.cause in FAILURE_CAUSES else "io", exc)
         finally:
-            llc.deadline = rnb.deadline = None
+            llc.set_deadline(None)
+            rnb.set_deadline(None)
 
     def _cycle(self, t_s: float, dt_s: float) -> CycleRecord:
         if self._link_down_since_s is not None:

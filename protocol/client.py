@@ -134,7 +134,7 @@ class BoardClient:
         return self._limit
 
     def _limit_to_deadline(self) -> None:
-        limit = self._limit if self.transport is self._limit_of else self._transport_limit()
+        limit = self._transport_limit()
         if limit is not None and self.deadline is not None:
             limit(max(self.deadline - self.clock(), 0.0))
 
@@ -151,8 +151,7 @@ class BoardClient:
                 raise BoardCommunicationError(
                     f"{self.name}: {_what(what)} not started: the cycle's time budget is spent (a "
                     "slow or hung link)", "timeout")
-            # _transport_limit() inline: this runs for every operation of every cycle
-            limit = self._limit if self.transport is self._limit_of else self._transport_limit()
+            limit = self._transport_limit()
             if limit is not None:
                 limit(max(deadline - self.clock(), 0.0))
         try:  # the first attempt, as every operation on a healthy bus: nothing else to do
