@@ -152,18 +152,6 @@ class I2c(SlaveSide, MasterSide, Periph):
             self._sr1_e.base, self._sr1_e.epoch = self._sr1, ep
             self._cr1_e.base, self._cr1_e.epoch = self._cr1, ep
 
-    def _c_sync(self) -> None:
-        """The SR1 reads the trampoline answered since the last register access."""
-        e = self._sr1_e
-        hits = e.hits
-        if hits != self._c_hits_seen:
-            self._c_hits_seen = hits
-            self._sr1_read = True
-            self._sr1_since_sr2 = True
-            if e.seen_or & ADDR:
-                self._addr_sr1_read = True
-            e.seen_or = 0
-
     @property
     def sr1(self) -> int:
         return self._sr1
@@ -338,6 +326,10 @@ class I2c(SlaveSide, MasterSide, Periph):
 
     def _byte_moved(self) -> None:
         self.bytes_moved += 1
+        self._byte_injection()
+
+    def _byte_injection(self) -> None:
+        """An injection ``inject_on_byte`` placed at the byte just moved."""
         kind = self._inject_at.pop(self.bytes_moved, None)
         if kind is not None:
             self.inject(kind)
@@ -410,8 +402,16 @@ class I2c(SlaveSide, MasterSide, Periph):
             self.write32(off & ~3, value & 0xFFFFFFFF)
 
     def read32(self, off: int) -> int:
-        if self._sr1_e is not None:
-            self._c_sync()
+        e = self._sr1_e
+        if e is not None:
+            hits = e.hits  # the SR1 reads the trampoline answered since the last access
+            if hits != self._c_hits_seen:
+                self._c_hits_seen = hits
+                self._sr1_read = True
+                self._sr1_since_sr2 = True
+                if e.seen_or & ADDR:
+                    self._addr_sr1_read = True
+                e.seen_or = 0
             if off == 0x14 or off == 0x00:
                 self._c_publish()  # after an invalidation: answered in C again from now
         if off == 0x00:
@@ -471,10 +471,20 @@ class I2c(SlaveSide, MasterSide, Periph):
         return 0
 
     def write32(self, off: int, v: int) -> None:
-        if self._sr1_e is not None:
-            self._c_sync()
+        e = self._sr1_e
+        if e is not None:
+            hits = e.hits  # the SR1 reads the trampoline answered since the last access
+            if hits != self._c_hits_seen:
+                self._c_hits_seen = hits
+                self._sr1_read = True
+                self._sr1_since_sr2 = True
+                if e.seen_or & ADDR:
+                    self._addr_sr1_read = True
+                e.seen_or = 0
         if off == 0x00:
             self._write_cr1(v)
+        elif off == 0x10:
+            self._write_dr(v)
         elif off == 0x04:
             self.cr2 = v & 0x1F3F
             self._irq()
@@ -482,8 +492,6 @@ class I2c(SlaveSide, MasterSide, Periph):
             self.oar1 = v & 0xC3FF
         elif off == 0x0C:
             self.oar2 = v & 0xFF
-        elif off == 0x10:
-            self._write_dr(v)
         elif off == 0x14:
             self.sr1 = self._sr1 & (v | ~SR1_ERRORS)  # error flags: rc_w0
             self._irq()

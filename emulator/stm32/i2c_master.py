@@ -46,9 +46,19 @@ class MasterSide:
         return 9 * TQ_HZ // pclk * period_clks
 
     def _master_after(self, n_bytes: float, fn) -> None:
-        if self._ev:
-            self._ev.cancel()
-        self._ev = self.m.schedule(self.m.t + int(self._byte_tq() * n_bytes), fn, in_run=True)
+        ev = self._ev
+        if ev:
+            ev.cancel()
+        # _byte_tq with the RCC's clock cache, inline (every byte of the sensor bus)
+        rcc = self.rcc
+        cc = rcc._clk_cache
+        pclk = cc[3] if cc[0] == (rcc.cfgr, rcc.hse_hz) else rcc.pclk1_hz()
+        if self._byte_tq_key == (pclk, self.ccr, self.trise):
+            tq = self._byte_tq_value
+        else:
+            tq = self._byte_tq()
+        m = self.m
+        self._ev = m.schedule(m._st.t + int(tq * n_bytes), fn, True)
 
     def _master_start(self) -> None:
         if self.busy_stuck or (self.sr2 & BUSY and self.mode != "master"):
@@ -94,7 +104,9 @@ class MasterSide:
         def done():
             self._ev_busy = False
             ack = dev.i2c_write(byte)
-            self._byte_moved()
+            self.bytes_moved += 1  # _byte_moved, inline
+            if self._inject_at:
+                self._byte_injection()
             if self.mode != "master":  # an injected ARLO took the bus away
                 return
             if not ack:
@@ -124,7 +136,9 @@ class MasterSide:
             # the ACK bit goes out after the byte: decided by ACK (and POS for the next byte)
             nack = not self._cr1 & ACK or (self._cr1 & POS and self._pos_nack)
             b = dev.i2c_read(not nack)
-            self._byte_moved()
+            self.bytes_moved += 1  # _byte_moved, inline
+            if self._inject_at:
+                self._byte_injection()
             if self.mode != "master":  # an injected ARLO took the bus away
                 return
             if self.dr is None:

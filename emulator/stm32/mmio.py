@@ -35,7 +35,7 @@ class MmioBus:
         if periph not in self.peripherals:
             self.peripherals.append(periph)
         region = len(self._region_rd)
-        rd = self._reader(base, periph)
+        rd = self._reader(base, periph, region)
         wr = self._writer(base, periph, after_write)
         self._region_rd.append(rd)
         self._region_wr.append(wr)
@@ -48,7 +48,11 @@ class MmioBus:
             self._map_scs(base, size, periph, region)
             return
         c_regs = dict(getattr(periph, "c_regs", None) or ())
-        self._map_c(base, size, region, rd, wr, getattr(periph, "publishes", False) or bool(c_regs))
+        # the C trampoline's thunks: the same callbacks, with a hook's exception kept for
+        # after emu_start (one Python call per access, no wrapper around the callback)
+        self._map_c(base, size, region, self._reader(base, periph, region, thunk=True),
+                    self._writer(base, periph, after_write, thunk=True),
+                    getattr(periph, "publishes", False) or bool(c_regs))
         self._c_regions_of.setdefault(id(periph), []).append(self._region_c[region][0])
         if c_regs:
             r, regs = self._region_c[region]
@@ -61,84 +65,85 @@ class MmioBus:
                 {off: ctypes.addressof(e) for off, e in entries.items() if c_regs[off] & REG_POLL})
             periph.attach_c_regs(entries, r)
 
-    def _reader(self, base: int, periph):
+    def _reader(self, base: int, periph, region: int, thunk: bool = False):
         """The region's read callback: the model's read and the spin-wait check (in C for the
-        registers the C trampoline answers too, see ``c_regs``: one bookkeeping per register)."""
+        registers the C trampoline answers too, see ``c_regs``: one bookkeeping per register).
+        ``thunk``: the C trampoline's (called as (region, off, size)): an exception is kept
+        for after emu_start instead of raised through the trampoline."""
         polls = getattr(periph, "poll_regs", ())
         publishes = getattr(periph, "publishes", False)
         st, read = self._st, periph.read
         masks = {1: 0xFF, 2: 0xFFFF, 4: 0xFFFFFFFF}
-        c_entries = self._c_poll_entries.setdefault(len(self._region_rd), {})
+        c_entries = self._c_poll_entries.setdefault(region, {})
         polls_d = self._polls
 
-        def rd(uc, off, sz, _ud):
-            if publishes:
-                self._published = False
-            v = read(off, sz) & masks[sz]
-            # a value published as a function of time (a counter, a flag that cannot change
-            # before a known time) is not a poll: the C path answers the next reads of it
-            # without a spin check, and so must this one
-            if off in polls and st.spin_enabled and not (publishes and self._published):
-                if st.poll_epoch != self._poll_ep:  # C forgot the polls (a spin it made)
-                    polls_d.clear()
-                    self._poll_ep = st.poll_epoch
-                e = c_entries.get(off)
-                if e is not None:
-                    self._lib.kobot_poll_note(self._st_addr, e, v)
-                    self._poll_ep = st.poll_epoch
-                    return v
-                key = (st.cur_block, base + off)
-                if polls_d.get(key) == v:
-                    self._spin()
-                else:
-                    polls_d[key] = v
-            return v
+        def rd(uc, off, sz, _ud=None):
+            try:
+                if publishes:
+                    self._published = False
+                v = read(off, sz) & masks[sz]
+                # a value published as a function of time (a counter, a flag that cannot
+                # change before a known time) is not a poll: the C path answers the next reads
+                # of it without a spin check, and so must this one
+                if off in polls and st.spin_enabled and not (publishes and self._published):
+                    if st.poll_epoch != self._poll_ep:  # C forgot the polls (a spin it made)
+                        polls_d.clear()
+                        self._poll_ep = st.poll_epoch
+                    e = c_entries.get(off)
+                    if e is not None:
+                        self._lib.kobot_poll_note(self._st_addr, e, v)
+                        self._poll_ep = st.poll_epoch
+                        return v
+                    key = (st.cur_block, base + off)
+                    if polls_d.get(key) == v:
+                        self._spin()
+                    else:
+                        polls_d[key] = v
+                return v
+            except BaseException as exc:  # re-raised after emu_start (thunk) or here
+                if not thunk:
+                    raise
+                self._hook_failed(exc)
+                return 0
         return rd
 
-    def _writer(self, base: int, periph, after_write):
+    def _writer(self, base: int, periph, after_write, thunk: bool = False):
         """The region's write callback: the model's write, the after-write check and the end
-        of a spin."""
+        of a spin (``thunk``: as for ``_reader``)."""
         st, write = self._st, periph.write
         ends_spins = getattr(periph, "ends_spins", True)
         watched, check = after_write if after_write else ((), None)
 
-        def wr(uc, off, sz, value, _ud):
-            write(off, sz, value)
-            if check is not None and off & ~3 in watched:
-                check()
-            if not ends_spins:
-                return
-            if st.poll_epoch != self._poll_ep:  # C forgot the polls (a spin it made)
-                self._polls.clear()
-                self._poll_ep = st.poll_epoch
-            if self._polls or st.poll_live:
-                # a write that repeats the last one from the same code (a watchdog feed in a
-                # delay loop) does not end a spin
-                key = (st.cur_block, base + off)
-                if self._last_write.get(key) != value:
-                    self._clear_polls()
-                    self._last_write[key] = value
+        def wr(uc, off, sz, value, _ud=None):
+            try:
+                write(off, sz, value)
+                if check is not None and off & ~3 in watched:
+                    check()
+                if not ends_spins:
+                    return
+                if st.poll_epoch != self._poll_ep:  # C forgot the polls (a spin it made)
+                    self._polls.clear()
+                    self._poll_ep = st.poll_epoch
+                if self._polls or st.poll_live:
+                    # a write that repeats the last one from the same code (a watchdog feed in
+                    # a delay loop) does not end a spin
+                    key = (st.cur_block, base + off)
+                    if self._last_write.get(key) != value:
+                        self._clear_polls()
+                        self._last_write[key] = value
+            except BaseException as exc:  # re-raised after emu_start (thunk) or here
+                if not thunk:
+                    raise
+                self._hook_failed(exc)
         return wr
 
     def _map_c(self, base: int, size: int, region: int, rd, wr, publishes: bool) -> None:
         """The region through the C trampolines (kobot_mmio_read/write) with one C-callable
-        thunk per block, so the trampoline calls the model with no dispatch."""
-
-        def c_rd(_region, off, sz):
-            try:
-                return rd(None, off, sz, None)
-            except BaseException as exc:  # noqa: BLE001 (re-raised after emu_start)
-                self._hook_failed(exc)
-                return 0
-
-        def c_wr(_region, off, sz, value):
-            try:
-                wr(None, off, sz, value, None)
-            except BaseException as exc:  # noqa: BLE001 (re-raised after emu_start)
-                self._hook_failed(exc)
+        thunk per block (``rd``/``wr`` made with ``thunk=True``), so the trampoline calls the
+        model with no dispatch."""
 
         regs = (RegEntry * (size // 4))()
-        cbs = (PY_READ_FN(c_rd), PY_WRITE_FN(c_wr))
+        cbs = (PY_READ_FN(rd), PY_WRITE_FN(wr))  # called as (region, off, size[, value])
         self._region_cbs.append(cbs)
         r = Region(clock=ctypes.addressof(self._st), regs=ctypes.addressof(regs),
                    n_regs=size // 4 if publishes else 0, epoch=1,

@@ -177,8 +177,26 @@ class SensorBus:
         self.active: list = []
 
     def i2c_address(self, addr7: int, read: bool) -> bool:
-        self.active = [d for d in self.devices if d.i2c_address(addr7, read)]
-        return bool(self.active)
+        active = []
+        m = t = None
+        for d in self.devices:
+            if type(d) is not Vl6180x:  # another model: its own method
+                if d.i2c_address(addr7, read):
+                    active.append(d)
+                continue
+            # Vl6180x.i2c_address, inline (eight parts, every transaction of the sensor bus)
+            if d.m is not m:
+                m = d.m
+                t = m.t
+            if not d.powered or t < d.ready_t or addr7 != d.address or not d.answering:
+                d.selected = False
+                continue
+            d.selected = True
+            d.reading = read
+            d.nbytes = 0
+            active.append(d)
+        self.active = active
+        return bool(active)
 
     def i2c_write(self, byte: int) -> bool:
         # every device on the bus sees the byte: a list, not a short-circuiting generator
@@ -192,6 +210,10 @@ class SensorBus:
 
     def i2c_stop(self) -> None:
         for d in self.devices:
+            # Vl6180x.i2c_stop, inline for a part that was not addressed (the common case)
+            if type(d) is Vl6180x and not d.selected:
+                d._pending_address = None
+                continue
             d.i2c_stop()
         self.active = []
 
