@@ -97,7 +97,7 @@ class Stm32F103:
             return
         rcc, i1, i2 = self.rcc, self.i2c[1], self.i2c[2]
         key = (rcc.cfgr, rcc.hse_hz, rcc.apb1enr, rcc.apb2enr, self.flash_if.acr,
-               self.adc1.cr2 & 1, i1.cr1 & 1, i1.cr2 & 0x3F, i1.ccr & 0x8000, i2.cr1 & 1,
+               self.adc1.cr2 & 1, i1._cr1 & 1, i1.cr2 & 0x3F, i1.ccr & 0x8000, i2._cr1 & 1,
                i2.cr2 & 0x3F, i2.ccr & 0x8000)
         if key != self._clock_key:
             clock_tree.check(self)

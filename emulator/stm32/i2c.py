@@ -95,6 +95,7 @@ class I2c(SlaveSide, MasterSide, Periph):
         self.n = n
         self.c_regs = self.C_REGS
         self.clock = clock
+        self._clk_reg, self._clk_bit = clock  # the SR1/CR1 setters' clocked(), inline
         self.port = port
         self.scl_pin, self.sda_pin = scl, sda
         self.irq_ev, self.irq_er = irq_ev, irq_er
@@ -161,9 +162,9 @@ class I2c(SlaveSide, MasterSide, Periph):
         self._sr1 = v
         e = self._sr1_e
         if e is not None:  # _c_epoch, inline (every flag change)
-            reg, bit = self.clock
             e.base = v
-            e.epoch = 0 if self._hook is not None or not getattr(self.rcc, reg) >> bit & 1 \
+            e.epoch = 0 if self._hook is not None or \
+                not getattr(self.rcc, self._clk_reg) >> self._clk_bit & 1 \
                 else self._c_region.epoch
 
     @property
@@ -175,9 +176,9 @@ class I2c(SlaveSide, MasterSide, Periph):
         self._cr1 = v
         e = self._cr1_e
         if e is not None:
-            reg, bit = self.clock
             e.base = v
-            e.epoch = 0 if self._hook is not None or not getattr(self.rcc, reg) >> bit & 1 \
+            e.epoch = 0 if self._hook is not None or \
+                not getattr(self.rcc, self._clk_reg) >> self._clk_bit & 1 \
                 else self._c_region.epoch
 
     @property
@@ -414,15 +415,7 @@ class I2c(SlaveSide, MasterSide, Periph):
                 e.seen_or = 0
             if off == 0x14 or off == 0x00:
                 self._c_publish()  # after an invalidation: answered in C again from now
-        if off == 0x00:
-            return self._cr1
-        if off == 0x04:
-            return self.cr2
-        if off == 0x08:
-            return self.oar1
-        if off == 0x0C:
-            return self.oar2
-        if off == 0x10:
+        if off == 0x10:  # DR and SR2 first: the registers Python answers most
             v = self.dr if self.dr is not None else 0
             if (self.mode in ("slave_rx", "master") or self.dr is not None) and \
                     (self._sr1 & RXNE or self.dr is not None):
@@ -464,6 +457,14 @@ class I2c(SlaveSide, MasterSide, Periph):
                     self._master_rx_begin()
                 self._irq()
             return v
+        if off == 0x00:
+            return self._cr1
+        if off == 0x04:
+            return self.cr2
+        if off == 0x08:
+            return self.oar1
+        if off == 0x0C:
+            return self.oar2
         if off == 0x1C:
             return self.ccr
         if off == 0x20:

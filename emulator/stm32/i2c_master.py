@@ -27,6 +27,8 @@ class MasterSide:
 
     _byte_tq_key = None
     _byte_tq_value = 0
+    _bt_cfgr = _bt_hse = _bt_ccr = _bt_trise = None  # what _bt_tq was computed for
+    _bt_tq = 0
 
     def _byte_tq(self) -> int:
         """Nine SCL periods at the rate CCR sets (RM0008 26.6.8)."""
@@ -49,14 +51,16 @@ class MasterSide:
         ev = self._ev
         if ev:
             ev.cancel()
-        # _byte_tq with the RCC's clock cache, inline (every byte of the sensor bus)
+        # _byte_tq, with what it depends on compared in place (every byte of the sensor bus):
+        # PCLK1 follows from CFGR and the crystal, the SCL period from CCR and TRISE
         rcc = self.rcc
-        cc = rcc._clk_cache
-        pclk = cc[3] if cc[0] == (rcc.cfgr, rcc.hse_hz) else rcc.pclk1_hz()
-        if self._byte_tq_key == (pclk, self.ccr, self.trise):
-            tq = self._byte_tq_value
+        if rcc.cfgr == self._bt_cfgr and rcc.hse_hz == self._bt_hse and \
+                self.ccr == self._bt_ccr and self.trise == self._bt_trise:
+            tq = self._bt_tq
         else:
             tq = self._byte_tq()
+            self._bt_cfgr, self._bt_hse, self._bt_ccr, self._bt_trise, self._bt_tq = \
+                rcc.cfgr, rcc.hse_hz, self.ccr, self.trise, tq
         m = self.m
         self._ev = m.schedule(m._st.t + int(tq * n_bytes), fn, True)
 
