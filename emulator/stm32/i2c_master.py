@@ -27,6 +27,8 @@ class MasterSide:
 
     _byte_tq_key = None
     _byte_tq_value = 0
+    _bt_cfgr = _bt_hse = _bt_ccr = _bt_trise = None  # what _bt_tq was computed for
+    _bt_tq = 0
 
     def _byte_tq(self) -> int:
         """Nine SCL periods at the rate CCR sets (RM0008 26.6.8)."""
@@ -46,9 +48,21 @@ class MasterSide:
         return 9 * TQ_HZ // pclk * period_clks
 
     def _master_after(self, n_bytes: float, fn) -> None:
-        if self._ev:
-            self._ev.cancel()
-        self._ev = self.m.schedule(self.m.t + int(self._byte_tq() * n_bytes), fn, in_run=True)
+        ev = self._ev
+        if ev:
+            ev.cancel()
+        # _byte_tq, with what it depends on compared in place (every byte of the sensor bus):
+        # PCLK1 follows from CFGR and the crystal, the SCL period from CCR and TRISE
+        rcc = self.rcc
+        if rcc.cfgr == self._bt_cfgr and rcc.hse_hz == self._bt_hse and \
+                self.ccr == self._bt_ccr and self.trise == self._bt_trise:
+            tq = self._bt_tq
+        else:
+            tq = self._byte_tq()
+            self._bt_cfgr, self._bt_hse, self._bt_ccr, self._bt_trise, self._bt_tq = \
+                rcc.cfgr, rcc.hse_hz, self.ccr, self.trise, tq
+        m = self.m
+        self._ev = m.schedule(m._st.t + int(tq * n_bytes), fn, True)
 
     def _master_start(self) -> None:
         if self.busy_stuck or (self.sr2 & BUSY and self.mode != "master"):
@@ -94,7 +108,9 @@ class MasterSide:
         def done():
             self._ev_busy = False
             ack = dev.i2c_write(byte)
-            self._byte_moved()
+            self.bytes_moved += 1  # _byte_moved, inline
+            if self._inject_at:
+                self._byte_injection()
             if self.mode != "master":  # an injected ARLO took the bus away
                 return
             if not ack:
@@ -124,7 +140,9 @@ class MasterSide:
             # the ACK bit goes out after the byte: decided by ACK (and POS for the next byte)
             nack = not self._cr1 & ACK or (self._cr1 & POS and self._pos_nack)
             b = dev.i2c_read(not nack)
-            self._byte_moved()
+            self.bytes_moved += 1  # _byte_moved, inline
+            if self._inject_at:
+                self._byte_injection()
             if self.mode != "master":  # an injected ARLO took the bus away
                 return
             if self.dr is None:
