@@ -128,6 +128,7 @@ def run_emulate(args) -> int:
     from kobot.controller.robot import PersistentBoardFailure
     from kobot.emulator.emulated_run import run_emulated
     from kobot.emulator.loopback import LoopbackDeliveryError
+    from kobot.emulator.stm32.swarm_workers import ElfWorkerError
     from kobot.protocol.client import BoardError
 
     duration_s = 600.0 if args.duration is None else args.duration
@@ -147,12 +148,15 @@ def run_emulate(args) -> int:
                               max_failed_cycles=args.max_failed_cycles, on_sample=on_sample,
                               stop_event=stop, link_grace_s=args.link_grace_s,
                               sharing=args.sharing or "wifi",
-                              **({} if args.boards == "core" else {"boards": args.boards}))
+                              **({} if args.boards == "core" else
+                                 {"boards": args.boards, "elf_workers": args.elf_workers}))
     except (ValueError, StateMismatchError, ImportError) as exc:
         return error(str(exc))
     except (PersistentBoardFailure, BoardError) as exc:
         return error(str(exc), EXIT_BOARD_FAILURE)
     except LoopbackDeliveryError as exc:   # the machine lost or held a datagram: no result
+        return error(str(exc), 1)
+    except ElfWorkerError as exc:          # an image worker died or its boards failed
         return error(str(exc), 1)
     finally:
         restore_signals(previous)

@@ -153,6 +153,11 @@ def _add_emulation_arguments(p) -> None:
     emu.add_argument("--boards", choices=("core", "elf"), default="core",
                      help="core: the boards' firmware cores; elf: the flashed images on "
                           "emulated STM32F103s (needs the elf extra and the firmware builds)")
+    emu.add_argument("--elf-workers", type=_positive(int, "a number of processes"), default=None,
+                     metavar="N",
+                     help="with --boards elf: run the robots' images in N worker processes at "
+                          "once (the same result; default: one per core, at most one per "
+                          "robot; 1: in this process)")
 
 
 def _add_calibrate_parser(subparsers, run_calibrate_floor) -> None:

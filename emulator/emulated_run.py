@@ -188,7 +188,8 @@ def run_emulated(algo: str, n_robots: int, *, world=None, params: BehaviourParam
                  on_cycle: Callable[[object, list], None] | None = None,
                  on_swarm: Callable[[object], None] | None = None,
                  before_start: Callable[[object], None] | None = None,
-                 boards: str = "core", sharing: str = "wifi") -> EmulatedRunResult:
+                 boards: str = "core", sharing: str = "wifi",
+                 elf_workers: int | None = None) -> EmulatedRunResult:
     """Run ``n_robots`` controllers of ``algo`` for ``duration_s`` virtual seconds.
 
     ``world``: a WorldConfig (default: the emulator's, the lab's arena and cue of
@@ -208,6 +209,9 @@ def run_emulated(algo: str, n_robots: int, *, world=None, params: BehaviourParam
     configure the boards: what they hold then is what a reset board gets back).
     ``sharing``: how SRLA's robots swap tables, "wifi" (UDP on loopback) or "ir" (each robot's
     emulated RnB board, kobot.controller.irshare).
+    ``elf_workers`` (``boards="elf"``): worker processes that run the robots' images at once
+    (kobot.emulator.stm32.swarm_workers; the same result as 1, in this process); None: one per
+    core this process may use, at most one per robot.
     """
     from kobot.emulator.swarm import EmulatedSwarm
 
@@ -215,9 +219,27 @@ def run_emulated(algo: str, n_robots: int, *, world=None, params: BehaviourParam
     check_sharing(sharing)
     ticks_per_cycle, world, params = _checked_setup(n_robots, duration_s, nas_period_s,
                                                     period_s, world, params)
+    elf = {}
+    if boards != "core":
+        from kobot.emulator.stm32.swarm_workers import default_workers
+
+        elf = {"boards": boards, "elf_workers": (default_workers(n_robots) if elf_workers is None
+                                                 else elf_workers)}
+    swarm = EmulatedSwarm(n_robots, world, seed=seed, faults=faults, **elf)
+    try:
+        return _run_swarm(swarm, spec, algo, n_robots, world, params, duration_s, seed,
+                          period_s, nas_period_s, state_dir, save_every_updates, log_dir,
+                          max_failed_cycles, on_sample, stop_event, link_grace_s, on_cycle,
+                          on_swarm, before_start, sharing, ticks_per_cycle)
+    finally:
+        swarm.close()
+
+
+def _run_swarm(swarm, spec, algo, n_robots, world, params, duration_s, seed, period_s,
+               nas_period_s, state_dir, save_every_updates, log_dir, max_failed_cycles,
+               on_sample, stop_event, link_grace_s, on_cycle, on_swarm, before_start, sharing,
+               ticks_per_cycle) -> EmulatedRunResult:
     landmark_ids = [lm.aruco_id for lm in world.landmark_list()]
-    swarm = EmulatedSwarm(n_robots, world, seed=seed, faults=faults,
-                          **({} if boards == "core" else {"boards": boards}))
     if on_swarm is not None:
         on_swarm(swarm)
     stop_event = stop_event or threading.Event()
@@ -248,7 +270,9 @@ def run_emulated(algo: str, n_robots: int, *, world=None, params: BehaviourParam
             _shut_down(controllers, result)
         _record_stats(result, swarm, controllers)
     result.nas_final = nas_final(result.nas, duration_s)
-    result.wall_s, result.cpu_s = time.perf_counter() - wall0, time.process_time() - cpu0
+    swarm.close()  # the image workers, if any, say their CPU time
+    result.wall_s = time.perf_counter() - wall0
+    result.cpu_s = time.process_time() - cpu0 + swarm.elf_workers_cpu_s
     return result
 
 

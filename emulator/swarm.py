@@ -65,10 +65,13 @@ class EmulatedRobot:
                  bus_faults: BusFaults | None) -> None:
         self.swarm = swarm
         self.index = index
-        if swarm.board_kind == "elf":  # the flashed images on emulated STM32F103s
+        if swarm.elf_pool is not None:  # the flashed images, in a worker process
+            from kobot.emulator.stm32.swarm_workers import RemoteLlc, RemoteRnb
+            self.llc = RemoteLlc(swarm.elf_pool, index)
+            self.rnb = RemoteRnb(swarm.elf_pool, index, robot_id)
+        elif swarm.board_kind == "elf":  # the flashed images on emulated STM32F103s
             from kobot.emulator.stm32.swarm_boards import make_elf_boards
-            self.llc, self.rnb = make_elf_boards(swarm.seed * 1000 + index, robot_id,
-                                                 swarm.elf_ring)
+            self.llc, self.rnb = make_elf_boards(swarm.seed * 1000 + index, robot_id)
         else:
             self.llc = EmulatedLlcBoard(swarm.boards, index)
             self.rnb = EmulatedRnbBoard(robot_id, swarm.boards, index)
@@ -114,7 +117,7 @@ class EmulatedSwarm:
     def __init__(self, n_robots: int, config: WorldConfig | None = None, seed: int = 0,
                  faults: FaultConfig | None = None, robot_ids: list[int] | None = None,
                  poses: list[tuple[float, float, float]] | None = None,
-                 engine: str = "auto", boards: str = "core") -> None:
+                 engine: str = "auto", boards: str = "core", elf_workers: int = 1) -> None:
         if n_robots < 1:
             raise ValueError("an emulated swarm needs at least one robot")
         if boards not in ("core", "elf"):
@@ -125,7 +128,11 @@ class EmulatedSwarm:
         # core: the firmware cores in the native library (self.boards steps them all per tick);
         # elf: the flashed images on emulated STM32F103s (kobot.emulator.stm32), one per board
         self.board_kind = boards
-        self.elf_ring: dict = {}
+        if elf_workers < 1:
+            raise ValueError(f"elf_workers must be >= 1, got {elf_workers}")
+        #: with boards="elf" and elf_workers > 1: the worker processes that own the images
+        #: (kobot.emulator.stm32.swarm_workers; at most one per robot); None: in this process
+        self.elf_pool = None
         self.config = config or emulator_world_config()
         self.params = self.config.pack()
         self.n = n_robots
@@ -158,10 +165,18 @@ class EmulatedSwarm:
         self.lock = threading.RLock()
         self.boards = (NativeBoards(n_robots, [seed * 1000 + i for i in range(n_robots)])
                        if boards == "core" else None)
-        self.robots = [
-            EmulatedRobot(self, i, ids[i], self.faults_config.bus_faults(seed * 1000 + i))
-            for i in range(n_robots)
-        ]
+        if boards == "elf" and min(elf_workers, n_robots) > 1:
+            from kobot.emulator.stm32.swarm_workers import ElfWorkerPool
+            self.elf_pool = ElfWorkerPool(min(elf_workers, n_robots),
+                                          [(i, seed * 1000 + i, ids[i]) for i in range(n_robots)])
+        try:
+            self.robots = [
+                EmulatedRobot(self, i, ids[i], self.faults_config.bus_faults(seed * 1000 + i))
+                for i in range(n_robots)
+            ]
+        except BaseException:
+            self.close()
+            raise
         self._travel = np.zeros((n_robots, 2))
         self._floors = np.zeros((n_robots, 4))
         self._rnb_range = np.zeros((n_robots, 8))
@@ -171,7 +186,11 @@ class EmulatedSwarm:
         if self.boards is not None:
             self.boards.bind(self._travel, self._floors, self._rnb_range, self._rnb_class,
                              self._rnb_other)
-        self.injector = FaultInjector(self.faults_config, self, seed)
+        try:
+            self.injector = FaultInjector(self.faults_config, self, seed)
+        except BaseException:
+            self.close()
+            raise
         self.v_left = np.zeros((1, n_robots))
         self.v_right = np.zeros((1, n_robots))
         self.time_s = 0.0
@@ -227,21 +246,40 @@ class EmulatedSwarm:
         """One tick of the image boards (``boards="elf"``) from the same inputs the cores get:
         each LLC image runs 20 ms with its tracks' travel and floor intensities and returns how
         far its tracks moved (the one motor/track model, in the native library); then each RnB
-        image runs 20 ms against its sector ranges, hearing the bursts the robots it sees
-        emitted in the previous tick."""
+        image runs 20 ms against its sector ranges, hearing one tick later what the robots it
+        sees emitted (SwarmRnb.scan and hear: the same for every pair of robots whatever the
+        order the images run in, so they may run at once, in worker processes)."""
         moved = np.zeros(2 * self.n)
-        for r in self.robots:
-            i = r.index
-            v_left, v_right = r.llc.control_tick(
-                (self._travel[i, 0], self._travel[i, 1]), tuple(self._floors[i]),
-                round(TICK_S * 1000))
+        robots = self.robots
+        ids = [r.robot_id for r in robots]
+        rows = [(i, tuple(self._travel[i].tolist()), tuple(self._floors[i].tolist()),
+                 self._rnb_range[i].tolist(), self._rnb_class[i].tolist(),
+                 [ids[j] if j >= 0 else -1 for j in self._rnb_other[i].tolist()])
+                for i in range(self.n)]
+        if self.elf_pool is not None:
+            for i, v_left, v_right, envelope in self.elf_pool.tick(rows):
+                moved[2 * i], moved[2 * i + 1] = v_left * TICK_S, v_right * TICK_S
+                robots[i].rnb.world_envelope = envelope
+            return moved
+        for i, travel, floors, _r, _c, _o in rows:
+            v_left, v_right = robots[i].llc.control_tick(travel, floors, TICK_MS)
             moved[2 * i], moved[2 * i + 1] = v_left * TICK_S, v_right * TICK_S
-        for r in self.robots:
-            i = r.index
-            others = [int(j) for j in self._rnb_other[i]]
-            r.rnb.scan(list(self._rnb_range[i]), [int(c) for c in self._rnb_class[i]],
-                       [self.robots[j].robot_id if j >= 0 else -1 for j in others])
+        pending = {r.robot_id: r.rnb.pending_envelope() for r in robots}
+        for i, _t, _f, ranges, classes, others in rows:
+            robots[i].rnb.scan(ranges, classes, others, pending)
+        envelopes = {r.robot_id: r.rnb.world_envelope for r in robots}
+        for r in robots:
+            r.rnb.hear(envelopes)
         return moved
+
+    def close(self) -> None:
+        """Stop the image workers, if any (the swarm cannot step after that)."""
+        if self.elf_pool is not None:
+            self.elf_pool.close()
+            self.elf_workers_cpu_s = self.elf_pool.worker_cpu_s
+
+    #: CPU seconds the image workers reported when they were stopped (0 without workers)
+    elf_workers_cpu_s = 0.0
 
     def advance(self, duration_s: float) -> None:
         """Step until ``duration_s`` more virtual seconds have passed."""

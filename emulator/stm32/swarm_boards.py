@@ -117,14 +117,13 @@ class SwarmLlc(_Locked):
 
 
 class SwarmRnb(_Locked):
-    def __init__(self, board: ElfRnbBoard, robot_id: int, ring: dict) -> None:
+    def __init__(self, board: ElfRnbBoard, robot_id: int) -> None:
         super().__init__(board)
         self._robot_id = robot_id
-        self.ring = ring
-        ring[robot_id] = self
         self.last_tick_envelope: list[tuple[float, bool]] = []  # seconds into the last tick
         self.world_envelope: list[tuple[int, bool]] = []  # the same edges, world time in TQ
         self._ticks = 0  # the swarm steps every image once per tick: the world clock, in ticks
+        self._pending: list[tuple[int, bool]] = []  # pending_envelope(), until the scan
         board.chip.tim[1].envelope_trace.clear()
         self.dead_sensors = board.dead_sensors  # VL6180X parts that stop answering
         self.symbol_error_rate = 0.0
@@ -158,40 +157,77 @@ class SwarmRnb(_Locked):
     def emitting(self) -> bool:
         return self.board.emitting()
 
-    def scan(self, ranges_m, classes, other_ids) -> None:
+    def pending_envelope(self) -> list[tuple[int, bool]]:
+        """What the image emitted since its last scan (during the Pi's transactions), in world
+        time as the next :meth:`scan` will count it; taken out of the trace, so that scan's
+        :attr:`world_envelope` is what the image emits in the tick itself."""
+        with self.lock:
+            m = self.board.chip.m
+            trace = self.board.chip.tim[1].envelope_trace
+            lead = m.t - (self._ticks + 1) * TICK_TQ
+            out = [(t - lead, on) for t, on in trace]
+            trace.clear()
+            self._pending = out
+            return out
+
+    def scan(self, ranges_m, classes, other_ids, pending: dict) -> None:
         """Run the image 20 ms with each sector's ToF target at the world's range (class 0:
-        none) and, in each sector that sees a robot (class 2), that robot's emitter envelope on
-        the sector's IR receiver one tick (20 ms) after the robot emitted it.
+        none). Each sector that sees a robot (class 2) hears that robot's emitter envelope
+        one tick (20 ms) and the TSOP's delay after the robot emitted it: here, before the
+        run, what the robot emitted during its transactions before this tick (``pending``:
+        robot ID -> its :meth:`pending_envelope`); after every robot's scan, with
+        :meth:`hear`, what it emitted in the tick (its :attr:`world_envelope`). Every pair of
+        robots is treated alike whatever the order in which their images run, so they can run
+        in any order or at once (kobot.emulator.stm32.swarm_workers).
 
         Times cross between images as world time: each image's clock runs ahead of the world's
         by the time its I2C transactions took between scans, so an edge is taken back to world
-        time with its sender's lead and forward with the receiver's. An envelope therefore
-        arrives whole even when the Pi's transactions fall in the middle of a data frame, and
-        what the image emits during a transaction is kept too."""
+        time with its sender's lead and forward with the receiver's (as at this tick's start).
+        An envelope therefore arrives whole even when the Pi's transactions fall in the middle
+        of a data frame, and what the image emits during a transaction is kept too."""
         with self.lock:
             b = self.board
             m = b.chip.m
             b.set_ranges_mm([r * 1000.0 if c != 0 else None for r, c in zip(ranges_m, classes)])
             self._ticks += 1
             lead = m.t - self._ticks * TICK_TQ  # this image's clock minus the world's
-            for k, (cls, rid) in enumerate(zip(classes, other_ids)):
-                peer = self.ring.get(rid) if cls == 2 else None
-                if peer is None or peer is self:
-                    continue
-                inp = b.receivers[k]
-                for w, on in self._heard(peer.world_envelope):
-                    t = max(w + TICK_TQ + TSOP_TQ + lead, m.t)
-                    m.schedule(t, lambda _i=inp, _on=on: _i.set(0 if _on else 1))
+            self._hearing = (classes, other_ids, lead)
+            self._schedule(pending, classes, other_ids, lead)
             trace = b.chip.tim[1].envelope_trace
             b.chip.run_for(0.02)
-            # everything emitted since the last scan, transactions in between included
             self.world_envelope = [(t - lead, on) for t, on in trace]
-            self.last_tick_envelope = [((t - lead) / TQ_HZ - (self._ticks - 1) * TICK_S, on)
-                                       for t, on in trace]
+            # everything emitted since the last scan, transactions in between included
+            self.last_tick_envelope = [(w / TQ_HZ - (self._ticks - 1) * TICK_S, on)
+                                       for w, on in self._pending + self.world_envelope]
+            self._pending = []
             trace.clear()
 
+    _hearing = None
 
-def make_elf_boards(seed: int, robot_id: int, ring: dict):
+    def hear(self, envelopes: dict) -> None:
+        """After every robot's :meth:`scan` of a tick: in each sector that saw a robot then,
+        that robot's envelope of the tick (``envelopes``: robot ID -> world_envelope)."""
+        if self._hearing is None:
+            return
+        classes, other_ids, lead = self._hearing
+        self._hearing = None
+        with self.lock:
+            self._schedule(envelopes, classes, other_ids, lead)
+
+    def _schedule(self, envelopes: dict, classes, other_ids, lead: int) -> None:
+        b = self.board
+        m = b.chip.m
+        for k, (cls, rid) in enumerate(zip(classes, other_ids)):
+            envelope = envelopes.get(rid) if cls == 2 and rid != self._robot_id else None
+            if not envelope:
+                continue
+            inp = b.receivers[k]
+            for w, on in self._heard(envelope):
+                t = max(w + TICK_TQ + TSOP_TQ + lead, m.t)
+                m.schedule(t, lambda _i=inp, _on=on: _i.set(0 if _on else 1))
+
+
+def make_elf_boards(seed: int, robot_id: int):
     """The LLC and RnB images for one robot, booted, the RnB told its robot ID over I2C (as
     ``kobot rnb set-id`` does)."""
     from kobot.protocol.client import RnbClient
@@ -208,4 +244,4 @@ def make_elf_boards(seed: int, robot_id: int, ring: dict):
     client = RnbClient(InProcessTransport({rnb_map.I2C_ADDRESS: rnb}))
     client.identify()
     client.configure(robot_id=robot_id)
-    return SwarmLlc(llc), SwarmRnb(rnb, robot_id, ring)
+    return SwarmLlc(llc), SwarmRnb(rnb, robot_id)
