@@ -394,12 +394,27 @@ def _run_cycles(swarm, controllers, result, lag_s, n_cycles, ticks_per_cycle, na
     hears does not depend on the machine's timing."""
     ids = [r.robot_id for r in swarm.robots]
     next_sample = nas_period_s
+    at_once = None
+    if getattr(swarm, "elf_pool", None) is not None and len(controllers) > 1:
+        at_once = _CyclesAtOnce(controllers, result, lag_s, delivery)
+    try:
+        _cycles(swarm, controllers, result, lag_s, n_cycles, ticks_per_cycle, nas_period_s,
+                stop_event, on_cycle, on_sample, truth, delivery, ids, next_sample, at_once)
+    finally:
+        if at_once is not None:
+            at_once.close()
+
+
+def _cycles(swarm, controllers, result, lag_s, n_cycles, ticks_per_cycle, nas_period_s,
+            stop_event, on_cycle, on_sample, truth, delivery, ids, next_sample, at_once):
     for _ in range(n_cycles):
         if stop_event.is_set():
             result.stopped_early = True
             break
         t = swarm.time_s
-        for i, c in enumerate(controllers):
+        if at_once is not None:
+            at_once.cycle(t)
+        for i, c in enumerate(controllers if at_once is None else ()):
             if c.robot_id in result.failed_robots:
                 continue
             lag_s[i] = 0.0
@@ -427,6 +442,115 @@ def _run_cycles(swarm, controllers, result, lag_s, n_cycles, ticks_per_cycle, na
             if on_sample is not None:
                 on_sample(next_sample, nas)
             next_sample += nas_period_s
+
+
+class _TurnGate:
+    """A robot's Q-table link while the robots' cycles run at once: its first use in a cycle
+    (SRLA's exchange, at the end of the cycle) waits for the robot's turn, when every robot
+    before it has finished its cycle, and first reads what was sent to it so far
+    (``delivery.before_cycle``, with the robot's clock as at the start of its cycle, where
+    the robots one after the other read it)."""
+
+    def __init__(self, link, index: int, delivery, lag_s) -> None:
+        self._link, self._index, self._delivery, self._lag_s = link, index, delivery, lag_s
+        self._turn: threading.Event | None = None
+        self.delivered = True
+
+    def arm(self, turn: threading.Event) -> None:
+        self._turn, self.delivered = turn, False
+
+    def deliver(self) -> None:
+        if self.delivered:
+            return
+        self._turn.wait()
+        i = self._index
+        lag, self._lag_s[i] = self._lag_s[i], 0.0
+        try:
+            self._delivery.before_cycle(i)
+        finally:
+            self._lag_s[i] = lag
+        self.delivered = True
+
+    def poll(self, *args, **kw):
+        self.deliver()
+        return self._link.poll(*args, **kw)
+
+    def share_with(self, *args, **kw):
+        self.deliver()
+        return self._link.share_with(*args, **kw)
+
+    def __getattr__(self, name):
+        return getattr(self._link, name)
+
+
+class _CyclesAtOnce:
+    """Every robot's control cycle in a thread of its own, for a swarm whose images run in
+    worker processes: the robots' bus transactions (most of a cycle's time) go to their
+    workers at once. The robots depend on each other within a round only through SRLA's
+    Q-tables (robot i reads what robots 0..i-1 sent this round): each robot's link is a
+    :class:`_TurnGate`, and a robot's end of cycle (its delivery count, a robot giving up)
+    waits for the robot before it, so the run is the one the robots make one after the other."""
+
+    def __init__(self, controllers, result, lag_s, delivery) -> None:
+        from concurrent.futures import ThreadPoolExecutor
+
+        self.controllers, self.result, self.lag_s, self.delivery = (controllers, result, lag_s,
+                                                                   delivery)
+        self.gates = []
+        for i, c in enumerate(controllers):
+            gate = None
+            if delivery.links[i] is not None and c.link is delivery.links[i]:
+                gate = _TurnGate(c.link, i, delivery, lag_s)
+                c.link = gate
+            self.gates.append(gate)
+        self.pool = ThreadPoolExecutor(max_workers=len(controllers),
+                                       thread_name_prefix="kobot-cycle")
+
+    def close(self) -> None:
+        self.pool.shutdown(wait=True)
+        for c, gate in zip(self.controllers, self.gates):
+            if gate is not None:
+                c.link = gate._link
+
+    def cycle(self, t: float) -> None:
+        n = len(self.controllers)
+        turns = [threading.Event() for _ in range(n + 1)]
+        turns[0].set()
+        futures = [self.pool.submit(self._one, i, c, t, turns)
+                   for i, c in enumerate(self.controllers)]
+        errors = [f.exception() for f in futures]  # waits for each
+        for exc in errors:
+            if exc is not None:
+                raise exc
+
+    def _one(self, i: int, c, t: float, turns: list) -> None:
+        try:
+            if c.robot_id in self.result.failed_robots:
+                turns[i].wait()
+                return
+            gate = self.gates[i]
+            self.lag_s[i] = 0.0
+            if gate is not None:
+                gate.arm(turns[i])
+            failure = None
+            try:
+                c.cycle(t)
+            except PersistentBoardFailure as exc:
+                failure = exc
+            turns[i].wait()
+            if gate is not None:
+                gate.deliver()  # a cycle that ended before the exchange: read it now
+            else:
+                self.delivery.before_cycle(i)
+            if failure is not None:
+                # this robot stops (its boards' timeouts stop it if nothing gets through);
+                # the swarm goes on
+                self.result.failed_robots[c.robot_id] = str(failure)
+                if not c.shutdown(save_attempts=1):
+                    self.result.unsaved_robots.append(c.robot_id)
+            self.delivery.after_cycle(i)
+        finally:
+            turns[i + 1].set()
 
 
 def _shut_down(controllers, result) -> None:

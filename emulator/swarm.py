@@ -82,8 +82,12 @@ class EmulatedRobot:
                               faults=bus_faults)
         # The cores' port lock: a bus transaction (the I2C interrupt on a board) and a tick of
         # the cores (their control cycles) never overlap, whichever thread serves the bus. The
-        # C calls release the GIL, so without it they would run at the same time.
-        self.bus._lock = swarm.lock
+        # C calls release the GIL, so without it they would run at the same time. With the
+        # images in worker processes each bus keeps its own lock, so that the robots'
+        # controllers can make their transactions at once (from threads, kobot.emulator.
+        # emulated_run): whoever steps such a swarm does not step it during a transaction.
+        if swarm.elf_pool is None:
+            self.bus._lock = swarm.lock
 
     @property
     def robot_id(self) -> int:

@@ -46,6 +46,21 @@ def test_robots_whose_images_run_in_two_workers_make_the_in_process_run_byte_for
     assert len(faults) >= 5  # the run exercised the faults through the workers' boards
 
 
+def test_robots_that_swap_q_tables_from_two_workers_hear_what_they_hear_in_process():
+    """Their cycles run at once (one thread per robot) when the images are in workers; SRLA's
+    datagrams still reach each robot as if the robots had cycled one after the other."""
+    _images()
+    from kobot.emulator.emulated_run import run_emulated
+    from kobot.emulator.swarm import emulator_world_config
+    small = emulator_world_config(0.6, 0.6, 0.25)  # the three meet within seconds
+    runs = [run_emulated("srla", 3, world=small, duration_s=4.0, seed=2, nas_period_s=1.0,
+                         boards="elf", elf_workers=workers) for workers in (1, 2)]
+    alone, split = ((r.robot_stats, r.as_dict()) for r in runs)
+    assert split == alone  # the counts of every robot's cycles, shares and datagrams too
+    stats = runs[0].robot_stats
+    assert all(s["udp"]["received"] > 0 and s["shares"] > 0 for s in stats)
+
+
 def test_an_ir_frame_crosses_from_one_workers_image_to_the_others():
     _images()
     from kobot.controller import irlink as L

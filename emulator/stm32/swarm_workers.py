@@ -10,7 +10,9 @@ envelopes of the robots they see as the tick began, and gets back each robot's t
 new envelope; the robots couple through nothing else, so the workers run their ticks at once and
 the run is the in-process run byte for byte (the images run in the same order per robot, from
 the same inputs). A bus transaction from a controller is one round trip per board call, or one
-for a whole [write, read] (``transfer``, the virtual bus's fast path).
+for a whole [write, read] (``transfer``, the virtual bus's fast path); the controllers of an
+emulated run may make theirs from threads at once (kobot.emulator.emulated_run), each worker
+answering one request at a time.
 
 The workers are fresh interpreters (``python -m kobot.emulator.stm32.swarm_workers FD``, on one
 end of a socket pair: nothing of the parent's threads, locks or main module is copied), ignore
@@ -29,6 +31,7 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 from multiprocessing.connection import Connection
 
 #: how long closing the pool waits for each worker to exit before it kills it (wall seconds)
@@ -173,6 +176,21 @@ def worker_main(fd: int, parent_pid: int | None = None) -> None:
 
 
 # ------------------------------------------------------------------------------ parent side
+class _all:
+    """Hold every lock of a list (in order)."""
+
+    def __init__(self, locks) -> None:
+        self.locks = locks
+
+    def __enter__(self):
+        for lock in self.locks:
+            lock.acquire()
+
+    def __exit__(self, *exc) -> None:
+        for lock in reversed(self.locks):
+            lock.release()
+
+
 class ElfWorkerPool:
     """``n_workers`` processes owning the images of the robots ``specs`` ((index, seed,
     robot_id) each, in robot order); robot ``index`` belongs to worker ``index % n_workers``."""
@@ -184,6 +202,7 @@ class ElfWorkerPool:
         self.dirty: set[int] = set()  # robot indices whose RnB had a request since its tick
         self.robots = [[s for s in specs if self.owner[s[0]] == w] for w in range(n_workers)]
         self.procs, self.conns = [], []
+        self.locks = [threading.Lock() for _ in range(n_workers)]
         self.worker_cpu_s = 0.0
         self._closed = False
         try:
@@ -246,11 +265,12 @@ class ElfWorkerPool:
         w = self.owner[index]
         if self._closed:
             raise ElfWorkerError(f"{self._describe(w)}: the workers were stopped")
-        try:
-            self.conns[w].send(msg)
-        except OSError:
-            return self._reply(w)  # it died: its pipe says how
-        return self._reply(w)
+        with self.locks[w]:  # one request and its answer at a time per worker (threads)
+            try:
+                self.conns[w].send(msg)
+            except OSError:
+                pass  # it died: its pipe says how
+            return self._reply(w)
 
     def tick(self, rows: list) -> list:
         """One 20 ms tick of every robot: ``rows`` per robot (index, travel, floors, ranges,
@@ -263,6 +283,10 @@ class ElfWorkerPool:
         per = [[] for _ in range(self.n_workers)]
         for row in rows:
             per[self.owner[row[0]]].append(row)
+        with _all(self.locks):
+            return self._tick(per, rows)
+
+    def _tick(self, per: list, rows: list) -> list:
         sent = [w for w, mine in enumerate(per) if mine]
         pending = self._pending()
         for w in sent:
