@@ -132,6 +132,9 @@ def run_emulate(args) -> int:
     from kobot.protocol.client import BoardError
 
     duration_s = 600.0 if args.duration is None else args.duration
+    if getattr(args, "elf_workers", None) is not None and args.boards != "elf":
+        return error("--elf-workers: the worker processes run flashed images; add --boards elf "
+                     "or drop --elf-workers")
     try:
         world, params, faults = _emulated_inputs(args, duration_s)
     except (ValueError, OSError) as exc:

@@ -134,6 +134,9 @@ class EmulatedSwarm:
         self.board_kind = boards
         if elf_workers < 1:
             raise ValueError(f"elf_workers must be >= 1, got {elf_workers}")
+        if boards == "core" and elf_workers != 1:
+            raise ValueError("elf_workers: the worker processes run flashed images; use "
+                             "boards='elf' (the firmware cores step in one native call)")
         #: with boards="elf" and elf_workers > 1: the worker processes that own the images
         #: (kobot.emulator.stm32.swarm_workers; at most one per robot); None: in this process
         self.elf_pool = None

@@ -94,6 +94,19 @@ def test_an_ir_frame_crosses_from_one_workers_image_to_the_others():
         swarm.close()
 
 
+def test_workers_are_for_flashed_images_only():
+    from kobot.emulator.swarm import EmulatedSwarm
+    with pytest.raises(ValueError, match="boards='elf'"):
+        EmulatedSwarm(2, boards="core", elf_workers=2)
+
+
+def test_the_default_is_a_worker_per_core_and_never_more_than_the_robots():
+    from kobot.emulator.stm32.swarm_workers import default_workers
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    assert default_workers(1) == 1
+    assert default_workers(64) == min(cores, 64)
+
+
 def _gone(pid: int) -> bool:
     """The process has exited (reaped, or a zombie waiting for its new parent)."""
     try:
