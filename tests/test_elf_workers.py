@@ -32,7 +32,7 @@ def _images():
 def _run(workers: int, algo: str, n_robots: int, **kw) -> str:
     from kobot.emulator.emulated_run import run_emulated
     result = run_emulated(algo, n_robots, boards="elf", elf_workers=workers, **kw)
-    return json.dumps(result.as_dict(), sort_keys=True)
+    return json.dumps(result.as_dict())  # failed_robots in the order the robots gave up
 
 
 def test_robots_whose_images_run_in_two_workers_make_the_in_process_run_byte_for_byte():
@@ -44,6 +44,16 @@ def test_robots_whose_images_run_in_two_workers_make_the_in_process_run_byte_for
     assert split == alone
     faults = json.loads(alone).get("faults_injected", {})
     assert len(faults) >= 5  # the run exercised the faults through the workers' boards
+
+
+def test_robots_that_give_up_in_workers_give_up_in_the_same_order_as_in_process():
+    _images()
+    from kobot.emulator.faults import FaultConfig
+    kw = {"duration_s": 5.0, "seed": 0, "max_failed_cycles": 2,
+          "faults": FaultConfig(stop_answering_per_s=1.0, fault_duration_s=3.0)}
+    alone = _run(1, "srla", 3, **kw)
+    assert len(json.loads(alone)["failed_robots"]) >= 2  # the order they gave up in is kept
+    assert _run(2, "srla", 3, **kw) == alone
 
 
 def test_robots_that_swap_q_tables_from_two_workers_hear_what_they_hear_in_process():
