@@ -43,6 +43,8 @@ one at the n-th byte the peripheral moves.
 
 from __future__ import annotations
 
+from collections import deque
+
 from kobot.emulator.stm32.fasthook import REG_HITS, REG_POLL
 from kobot.emulator.stm32.gpio import Line
 from kobot.emulator.stm32.i2c_defs import (
@@ -73,6 +75,8 @@ from kobot.emulator.stm32.i2c_master import MasterSide
 from kobot.emulator.stm32.i2c_slave import SlaveSide
 from kobot.emulator.stm32.mmio import FOREVER
 from kobot.emulator.stm32.system import Periph
+
+MASTER_LOG_LEN = 4096
 
 __all__ = ["DEFAULT_READING", "INJECTIONS", "READINGS", "I2c", "Reading"]
 
@@ -118,7 +122,9 @@ class I2c(SlaveSide, MasterSide, Periph):
         self.on_scl_release = None
         self.stretches: list[tuple[int, int, str]] = []  # (start, end, where)
         self.violations: list[tuple[int, str]] = []  # register rules of RM0008 broken
-        self.master_log: list[tuple[int, str]] = []
+        #: the master's last START/RESTART/ADDR/STOP events (t, what), for a look in a debugger:
+        #: bounded, as a swarm's sensor buses log some 1 700 a second per robot
+        self.master_log: deque[tuple[int, str]] = deque(maxlen=MASTER_LOG_LEN)
         self.reset("power_on")
 
     # ---------------------------------------------------------------- SR1 and CR1 in C
