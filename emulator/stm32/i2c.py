@@ -408,17 +408,21 @@ class I2c(SlaveSide, MasterSide, Periph):
         if getattr(self.rcc, reg) >> bit & 1:
             self.write32(off & ~3, value & 0xFFFFFFFF)
 
+    def _c_sr1_reads(self, e) -> None:
+        """The SR1 reads the C trampoline answered since the last access, taken as if read
+        here (an ADDR among them, too)."""
+        self._c_hits_seen = e.hits
+        self._sr1_read = True
+        self._sr1_since_sr2 = True
+        if e.seen_or & ADDR:
+            self._addr_sr1_read = True
+        e.seen_or = 0
+
     def read32(self, off: int) -> int:
         e = self._sr1_e
         if e is not None:
-            hits = e.hits  # the SR1 reads the trampoline answered since the last access
-            if hits != self._c_hits_seen:
-                self._c_hits_seen = hits
-                self._sr1_read = True
-                self._sr1_since_sr2 = True
-                if e.seen_or & ADDR:
-                    self._addr_sr1_read = True
-                e.seen_or = 0
+            if e.hits != self._c_hits_seen:  # the trampoline answered SR1 reads meanwhile
+                self._c_sr1_reads(e)
             if off == 0x14 or off == 0x00:
                 self._c_publish()  # after an invalidation: answered in C again from now
         if off == 0x10:  # DR and SR2 first: the registers Python answers most
@@ -479,15 +483,8 @@ class I2c(SlaveSide, MasterSide, Periph):
 
     def write32(self, off: int, v: int) -> None:
         e = self._sr1_e
-        if e is not None:
-            hits = e.hits  # the SR1 reads the trampoline answered since the last access
-            if hits != self._c_hits_seen:
-                self._c_hits_seen = hits
-                self._sr1_read = True
-                self._sr1_since_sr2 = True
-                if e.seen_or & ADDR:
-                    self._addr_sr1_read = True
-                e.seen_or = 0
+        if e is not None and e.hits != self._c_hits_seen:  # the trampoline answered SR1 reads
+            self._c_sr1_reads(e)
         if off == 0x00:
             self._write_cr1(v)
         elif off == 0x10:
