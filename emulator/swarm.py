@@ -117,26 +117,31 @@ class EmulatedRobot:
 REALTIME_CATCH_UP_S = 0.1
 
 
+def _check_boards(n_robots: int, boards: str, faults: FaultConfig | None, elf_workers: int) -> None:
+    """EmulatedSwarm's arguments about its robots and boards, each refused with what to do."""
+    if n_robots < 1:
+        raise ValueError("an emulated swarm needs at least one robot")
+    if boards not in ("core", "elf"):
+        raise ValueError(f"unknown board kind {boards!r}: use core or elf")
+    if boards == "core" and faults is not None and faults.i2c_lockup_per_s > 0:
+        raise ValueError("fault i2c_lockup_per_s needs --boards elf: the firmware cores have "
+                         "no I2C peripheral to lock up (set it to 0 or use --boards elf)")
+    if elf_workers < 1:
+        raise ValueError(f"elf_workers must be >= 1, got {elf_workers}")
+    if boards == "core" and elf_workers != 1:
+        raise ValueError("elf_workers: the worker processes run flashed images; use "
+                         "boards='elf' (the firmware cores step in one native call)")
+
+
 class EmulatedSwarm:
     def __init__(self, n_robots: int, config: WorldConfig | None = None, seed: int = 0,
                  faults: FaultConfig | None = None, robot_ids: list[int] | None = None,
                  poses: list[tuple[float, float, float]] | None = None,
                  engine: str = "auto", boards: str = "core", elf_workers: int = 1) -> None:
-        if n_robots < 1:
-            raise ValueError("an emulated swarm needs at least one robot")
-        if boards not in ("core", "elf"):
-            raise ValueError(f"unknown board kind {boards!r}: use core or elf")
-        if boards == "core" and faults is not None and faults.i2c_lockup_per_s > 0:
-            raise ValueError("fault i2c_lockup_per_s needs --boards elf: the firmware cores have "
-                             "no I2C peripheral to lock up (set it to 0 or use --boards elf)")
+        _check_boards(n_robots, boards, faults, elf_workers)
         # core: the firmware cores in the native library (self.boards steps them all per tick);
         # elf: the flashed images on emulated STM32F103s (kobot.emulator.stm32), one per board
         self.board_kind = boards
-        if elf_workers < 1:
-            raise ValueError(f"elf_workers must be >= 1, got {elf_workers}")
-        if boards == "core" and elf_workers != 1:
-            raise ValueError("elf_workers: the worker processes run flashed images; use "
-                             "boards='elf' (the firmware cores step in one native call)")
         #: with boards="elf" and elf_workers > 1: the worker processes that own the images
         #: (kobot.emulator.stm32.swarm_workers; at most one per robot); None: in this process
         self.elf_pool = None
